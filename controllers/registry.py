@@ -1,0 +1,36 @@
+"""Which controllers exist for which model: `make_controller(model, name)`."""
+
+from __future__ import annotations
+
+import functools
+
+from controllers.balance import BalanceController
+from controllers.default import DefaultController
+from mjx_compose.errors import unknown_name
+from mjx_compose.model import MODEL_NAMES, Model, load_model
+
+REGISTRY: dict[str, dict[str, type]] = {
+    "planar": {"default": DefaultController, "balance": BalanceController},
+    "skeleton": {"default": DefaultController, "balance": BalanceController},
+}
+
+
+def controller_names(model_name: str) -> list[str]:
+    if model_name not in MODEL_NAMES:
+        raise unknown_name("model", model_name, MODEL_NAMES)
+    return sorted(REGISTRY[model_name])
+
+
+@functools.cache
+def _make(model_name: str, name: str):
+    known = REGISTRY[model_name]
+    if name not in known:
+        raise unknown_name(f"controller for model {model_name!r}", name, known)
+    return known[name](load_model(model_name))
+
+
+def make_controller(model: str | Model, name: str):
+    """The controller `name` for a model (one shared object per pair, default config)."""
+    model_name = model if isinstance(model, str) else model.name
+    controller_names(model_name)
+    return _make(model_name, name)

@@ -1,0 +1,156 @@
+"""The two humanoid models, loaded once for MuJoCo C and for MJX.
+
+`load_model("planar")` or `load_model("skeleton")` returns a `Model`: the compiled
+`mujoco.MjModel`, its MJX copy, and the static index tables (actuated DOFs, joint
+ranges, torque limits, contact geoms per body part) that physics, sensors and
+controllers share.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.resources
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from mjx_compose.errors import unknown_name
+
+MODEL_NAMES = ("planar", "skeleton")
+
+# Body parts whose ground contact the sensors report, and the contact geoms of each.
+CONTACT_PARTS = ("foot_l", "foot_r", "hand_l", "hand_r", "knee_l", "knee_r",
+                 "head", "pelvis", "torso", "thigh_l", "thigh_r")
+PART_GEOMS = {
+    "foot_l": ("heel_l_c", "toe_l_c"), "foot_r": ("heel_r_c", "toe_r_c"),
+    "hand_l": ("hand_l_c",), "hand_r": ("hand_r_c",),
+    "knee_l": ("knee_l_c",), "knee_r": ("knee_r_c",),
+    "head": ("head_c",), "pelvis": ("pelvis_c",), "torso": ("torso_c",),
+    "thigh_l": ("thigh_l_c",), "thigh_r": ("thigh_r_c",),
+}
+# Support polygon vertices, in this order.
+SUPPORT_GEOMS = ("heel_l_c", "toe_l_c", "heel_r_c", "toe_r_c")
+
+# Sagittal-plane (flexion) joint of each named joint, per model. The pose helpers
+# use these names so one pose description drives both figures.
+FLEXION_JOINT = {
+    "planar": {"waist": "waist", "neck": "neck", "head": "head", "shoulder": "shoulder",
+               "elbow": "elbow", "hip": "hip", "knee": "knee", "ankle": "ankle"},
+    "skeleton": {"waist": "waist_x", "neck": "neck_x", "head": "head_x",
+                 "shoulder": "shoulder_y", "elbow": "elbow_y", "hip": "hip_x",
+                 "knee": "knee_x", "ankle": "ankle_x"},
+}
+SIDED = ("shoulder", "elbow", "hip", "knee", "ankle")
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A humanoid model and its static tables. Hashes by identity (one per name)."""
+
+    name: str
+    mj_model: mujoco.MjModel
+    mjx_model: mjx.Model
+    xml_sha256: str
+    dof_names: list[str]
+    actuator_names: list[str]
+    actuated_qpos: np.ndarray  # qpos address of each actuated joint
+    actuated_dofs: np.ndarray  # qvel address of each actuated joint
+    joint_range: np.ndarray  # (nu, 2) radians, the paper's limits
+    torque_limit: np.ndarray  # (nu,) N m
+    pelvis_body: int
+    contact_geoms: dict[str, np.ndarray] = field(repr=False)
+    support_geoms: np.ndarray = field(repr=False)
+
+    @property
+    def total_mass(self) -> float:
+        return float(np.sum(self.mj_model.body_mass))
+
+    @property
+    def planar(self) -> bool:
+        return self.name == "planar"
+
+    @property
+    def nu(self) -> int:
+        return self.mj_model.nu
+
+    @property
+    def dt(self) -> float:
+        return float(self.mj_model.opt.timestep)
+
+    def actuator_index(self, joint: str) -> int:
+        return self.actuator_names.index(joint)
+
+    def flexion_indices(self, joint: str) -> list[int]:
+        """Actuator indices of a named flexion joint (both sides for limbs)."""
+        base = FLEXION_JOINT[self.name][joint]
+        if joint in SIDED:
+            return [self.actuator_index(f"{base}_{s}") for s in ("l", "r")]
+        return [self.actuator_index(base)]
+
+    def pose(self, degrees: dict[str, float] | None = None, **overrides: float) -> np.ndarray:
+        """Actuated joint angles (radians) from flexion angles in degrees.
+
+        Keys are `waist`, `neck`, `head`, `shoulder`, `elbow`, `hip`, `knee`, `ankle`
+        (both sides) or a model's own actuator name (one joint). Unnamed joints are 0.
+        """
+        angles = np.zeros(self.nu)
+        for key, value in {**(degrees or {}), **overrides}.items():
+            if key in FLEXION_JOINT[self.name]:
+                angles[self.flexion_indices(key)] = np.deg2rad(value)
+            else:
+                angles[self.actuator_index(key)] = np.deg2rad(value)
+        return angles
+
+    def per_joint(self, values: dict[str, float], default: float = 0.0) -> np.ndarray:
+        """One value per actuator from values per joint group (`hip`, `knee`, ...,
+        matched on the actuator name's first word; `wrist` exists on the skeleton only)."""
+        groups = [name.split("_")[0] for name in self.actuator_names]
+        return np.array([values.get(g, default) for g in groups], np.float32)
+
+    def summary(self) -> dict:
+        return {"name": self.name, "dof": int(self.mj_model.nv),
+                "total_mass_kg": round(self.total_mass, 4), "actuators": int(self.nu),
+                "contact_pairs": int(self.mj_model.npair), "timestep_s": self.dt,
+                "xml_sha256": self.xml_sha256}
+
+
+def model_path(name: str):
+    if name not in MODEL_NAMES:
+        raise unknown_name("model", name, MODEL_NAMES)
+    return importlib.resources.files("mjx_compose.models") / f"{name}.xml"
+
+
+@functools.cache
+def load_model(name: str) -> Model:
+    """Loads `planar` or `skeleton` (cached: one object per name)."""
+    xml = model_path(name).read_text()
+    mj_model = mujoco.MjModel.from_xml_string(xml)
+    names = lambda obj, i: mujoco.mj_id2name(mj_model, obj, i)  # noqa: E731
+    actuated_joints = mj_model.actuator_trnid[:, 0]
+    geom_id = lambda g: mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
+    return Model(
+        name=name,
+        mj_model=mj_model,
+        mjx_model=mjx.put_model(mj_model),
+        xml_sha256=hashlib.sha256(xml.encode()).hexdigest(),
+        dof_names=[names(mujoco.mjtObj.mjOBJ_JOINT, j) for j in mj_model.dof_jntid]
+        if name == "planar" else _skeleton_dof_names(mj_model),
+        actuator_names=[names(mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj_model.nu)],
+        actuated_qpos=mj_model.jnt_qposadr[actuated_joints].copy(),
+        actuated_dofs=mj_model.jnt_dofadr[actuated_joints].copy(),
+        joint_range=mj_model.jnt_range[actuated_joints].copy(),
+        torque_limit=mj_model.actuator_ctrlrange[:, 1].copy(),
+        pelvis_body=mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, "pelvis"),
+        contact_geoms={p: np.array([geom_id(g) for g in gs]) for p, gs in PART_GEOMS.items()},
+        support_geoms=np.array([geom_id(g) for g in SUPPORT_GEOMS]),
+    )
+
+
+def _skeleton_dof_names(mj_model: mujoco.MjModel) -> list[str]:
+    root = ["root_x", "root_y", "root_z", "root_rx", "root_ry", "root_rz"]
+    hinges = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j)
+              for j in mj_model.dof_jntid[6:]]
+    return root + hinges

@@ -1,0 +1,191 @@
+"""The sensors of PAPER.md section II, computed once per step and shared by every controller.
+
+`read(model, data)` returns a `Sensors` pytree. It reads MJCF `<sensor>` outputs
+(`subtreecom`, `subtreelinvel`, `framepos`, `framelinvel`, `framexaxis`, `framezaxis`)
+and derives the rest from fields every backend computes (`geom_xpos`, `geom_xmat`,
+`qfrc_constraint`, `qacc`), so MJX and MuJoCo C data give the same numbers. Works
+under `jit` and `vmap`. Like MuJoCo's own sensors after `mj_step`, the values describe
+the state at the start of the last step.
+
+Conventions: world z is up; `*_margin` is the signed horizontal distance (m) of a point's
+ground projection to the support polygon, positive inside. The planar robot's support
+polygon is the interval of touching heel/toe x coordinates.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_compose.model import CONTACT_PARTS, Model
+
+GRAVITY = jnp.array([0.0, 0.0, -9.81], jnp.float32)
+NO_SUPPORT_MARGIN = -1.0  # margin reported when no foot touches the ground
+CONTACT_DISTANCE = 0.005  # m: a geom this close to the floor touches it (the pairs' margin)
+
+
+class Contacts(NamedTuple):
+    """True where that body part touches the ground (a contact geom within
+    `CONTACT_DISTANCE` of the floor, as MuJoCo reports contacts within the pairs' margin)."""
+
+    foot_l: jax.Array
+    foot_r: jax.Array
+    hand_l: jax.Array
+    hand_r: jax.Array
+    knee_l: jax.Array
+    knee_r: jax.Array
+    head: jax.Array
+    pelvis: jax.Array
+    torso: jax.Array
+    thigh_l: jax.Array
+    thigh_r: jax.Array
+
+
+class Sensors(NamedTuple):
+    com_pos: jax.Array  # (3,) m
+    com_vel: jax.Array  # (3,) m/s
+    com_acc: jax.Array  # (3,) m/s^2
+    pelvis_pos: jax.Array  # (3,) pelvis centre of mass
+    pelvis_vel: jax.Array
+    pelvis_acc: jax.Array
+    support_vertices: jax.Array  # (8, 3) ground points under both ends of heel_l, toe_l, heel_r, toe_r
+    support_valid: jax.Array  # (8,) bool: that point touches the ground
+    com_margin: jax.Array  # () m, positive inside the support polygon
+    pelvis_margin: jax.Array  # () m
+    contacts: Contacts
+    facing: jax.Array  # (3,) pelvis x axis
+    up: jax.Array  # (3,) pelvis z axis
+
+
+def _sensor_slice(model: Model, name: str) -> slice:
+    import mujoco
+
+    mj = model.mj_model
+    i = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SENSOR, name)
+    adr = int(mj.sensor_adr[i])
+    return slice(adr, adr + int(mj.sensor_dim[i]))
+
+
+def _geom_ends(model: Model, geom_xpos, geom_xmat, geoms: np.ndarray):
+    """Both end-sphere centres of each capsule (a sphere's twice), shape (2, g, 3)."""
+    half = np.where(model.mj_model.geom_type[geoms] == 3, model.mj_model.geom_size[geoms, 1], 0.0)
+    axis = geom_xmat[geoms].reshape(-1, 3, 3)[:, :, 2]
+    centre = geom_xpos[geoms]
+    offset = jnp.asarray(half, jnp.float32)[:, None] * axis
+    return jnp.stack([centre + offset, centre - offset])
+
+
+def geom_heights(model: Model, geom_xpos, geom_xmat, geoms: np.ndarray):
+    """Height of each sphere/capsule geom's lowest point above the floor (z = 0)."""
+    ends = _geom_ends(model, geom_xpos, geom_xmat, geoms)
+    radius = jnp.asarray(model.mj_model.geom_size[geoms, 0], jnp.float32)
+    return jnp.min(ends[..., 2], axis=0) - radius
+
+
+def support_points(model: Model, geom_xpos, geom_xmat):
+    """Ground points under both ends of the heel/toe capsules and their heights, (8, 3), (8,)."""
+    geoms = model.support_geoms
+    ends = _geom_ends(model, geom_xpos, geom_xmat, geoms)  # (2, 4, 3)
+    radius = jnp.asarray(model.mj_model.geom_size[geoms, 0], jnp.float32)
+    points = jnp.swapaxes(ends, 0, 1).reshape(-1, 3)  # heel_l a, heel_l b, toe_l a, ...
+    height = points[:, 2] - jnp.repeat(radius, 2)
+    return points.at[:, 2].set(0.0), height
+
+
+def interval_margin(x, points, valid):
+    lo = jnp.min(jnp.where(valid, points[:, 0], jnp.inf))
+    hi = jnp.max(jnp.where(valid, points[:, 0], -jnp.inf))
+    return jnp.where(jnp.any(valid), jnp.minimum(x[0] - lo, hi - x[0]), NO_SUPPORT_MARGIN)
+
+
+def _segment_distance(p, a, b):
+    ab = b - a
+    t = jnp.clip(jnp.dot(p - a, ab) / jnp.maximum(jnp.dot(ab, ab), 1e-12), 0.0, 1.0)
+    return jnp.linalg.norm(p - (a + t * ab))
+
+
+def polygon_margin(p, points, valid, eps: float = 1e-6):
+    """Signed distance of 2D point `p` to the convex hull of the valid `points` (a few points).
+
+    Positive inside (distance to the nearest edge), negative outside (distance to
+    the hull). A hull of one or two points, or of collinear points, has no inside.
+    """
+    n = points.shape[0]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    inside_dist, outside_dist, edge_count = [], [], []
+    for i, j in pairs:
+        a, b = points[i], points[j]
+        e = b - a
+        normal = jnp.array([-e[1], e[0]]) / jnp.maximum(jnp.linalg.norm(e), 1e-9)
+        others = [k for k in range(n) if k not in (i, j)]
+        side = jnp.stack([jnp.dot(normal, points[k] - a) for k in others])
+        other_valid = valid[jnp.array(others)]
+        pos = jnp.all(jnp.where(other_valid, side >= -eps, True))
+        neg = jnp.all(jnp.where(other_valid, side <= eps, True))
+        strict = jnp.any(other_valid & (jnp.abs(side) > eps))
+        is_edge = valid[i] & valid[j] & (pos | neg)
+        orient = jnp.where(pos, 1.0, -1.0)
+        d = orient * jnp.dot(normal, p - a)
+        inside_dist.append(jnp.where(is_edge & strict, d, jnp.inf))
+        outside_dist.append(jnp.where(valid[i] & valid[j], _segment_distance(p, a, b), jnp.inf))
+        edge_count.append(is_edge & strict)
+    point_dist = jnp.where(valid, jnp.linalg.norm(points - p, axis=1), jnp.inf)
+    to_hull = jnp.minimum(jnp.min(jnp.stack(outside_dist)), jnp.min(point_dist))
+    has_area = jnp.sum(jnp.stack(edge_count)) >= 3
+    inner = jnp.min(jnp.stack(inside_dist))
+    inside = has_area & (inner >= 0.0)
+    margin = jnp.where(inside, inner, -to_hull)
+    return jnp.where(jnp.any(valid), margin, NO_SUPPORT_MARGIN)
+
+
+def support_margin(model: Model, point, vertices, valid):
+    if model.planar:
+        return interval_margin(point, vertices, valid)
+    return polygon_margin(point[:2], vertices[:, :2], valid)
+
+
+def _translational_dofs(model: Model):
+    # planar: root_x, root_z slides; skeleton: the free joint's world-frame translation.
+    return (np.array([0, -1, 1]) if model.planar else np.array([0, 1, 2]))
+
+
+def _root_linear(model: Model, generalized):
+    idx = _translational_dofs(model)
+    values = generalized[np.maximum(idx, 0)]
+    return jnp.where(jnp.asarray(idx >= 0), values, 0.0)
+
+
+def read(model: Model, data) -> Sensors:
+    """All sensors of one figure (vmap for a batch)."""
+    sd = data.sensordata
+    get = lambda name: sd[_sensor_slice(model, name)]  # noqa: E731
+    mass = model.total_mass
+    external = data.xfrc_applied[:, :3].sum(axis=0)
+    # Root translation rows of the equations of motion: M a_com = m g + contact + applied.
+    com_acc = GRAVITY + (_root_linear(model, data.qfrc_constraint) + external) / mass
+    pelvis_acc = _root_linear(model, data.qacc)
+
+    points, height = support_points(model, data.geom_xpos, data.geom_xmat)
+    valid = height < CONTACT_DISTANCE
+    flags = {part: jnp.any(geom_heights(model, data.geom_xpos, data.geom_xmat,
+                                        model.contact_geoms[part]) < CONTACT_DISTANCE)
+             for part in CONTACT_PARTS}
+    com_pos, pelvis_pos = get("com_pos"), get("pelvis_pos")
+    return Sensors(
+        com_pos=com_pos,
+        com_vel=get("com_vel"),
+        com_acc=com_acc,
+        pelvis_pos=pelvis_pos,
+        pelvis_vel=get("pelvis_vel"),
+        pelvis_acc=pelvis_acc,
+        support_vertices=points,
+        support_valid=valid,
+        com_margin=support_margin(model, com_pos, points, valid),
+        pelvis_margin=support_margin(model, pelvis_pos, points, valid),
+        contacts=Contacts(**flags),
+        facing=get("pelvis_facing"),
+        up=get("pelvis_up"),
+    )

@@ -1,0 +1,54 @@
+"""Shared, cached simulations: each compiled program is built once per test session.
+
+The persistent JAX compilation cache (`MJX_COMPOSE_CACHE_DIR`, see README) makes a
+second test run skip XLA compilation.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import mjx_compose
+from controllers import make_controller
+from mjx_compose.rollout import Push, simulate
+
+BALANCE_SECONDS = 10.0
+SMALL_PUSH_N = 80.0  # for 0.2 s: 16 N s, recovered by the ankle strategy
+LARGE_PUSH_N = 500.0  # for 0.2 s: 100 N s, past what ankles can absorb
+PUSH_START, PUSH_STOP = 1.0, 1.2
+
+
+@functools.cache
+def balance_runs(model_name: str, direction: tuple[float, float] = (1.0, 0.0)):
+    """Balance from its nominal state for 10 s: unpushed, small push, large push."""
+    model = mjx_compose.load_model(model_name)
+    ctrl = make_controller(model_name, "balance")
+    qpos, qvel = ctrl.nominal_state(model)
+    steps = int(BALANCE_SECONDS / model.dt)
+    forces = np.array([0.0, SMALL_PUSH_N, LARGE_PUSH_N], np.float32)
+    unit = np.array([direction[0], direction[1], 0.0], np.float32)
+
+    @jax.jit
+    def run(force):
+        def one(f):
+            return simulate(model, ctrl, qpos, qvel, steps,
+                            Push(f * jnp.asarray(unit), jnp.float32(PUSH_START),
+                                 jnp.float32(PUSH_STOP)))
+        return jax.vmap(one)(force)
+
+    return jax.device_get(run(jnp.asarray(forces)))
+
+
+@pytest.fixture(scope="session")
+def planar():
+    return mjx_compose.load_model("planar")
+
+
+@pytest.fixture(scope="session")
+def skeleton():
+    return mjx_compose.load_model("skeleton")
