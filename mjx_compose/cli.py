@@ -47,6 +47,27 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_sample(args) -> int:
+    from mjx_compose import sample_job
+    from mjx_compose.sampler import SamplerConfig
+
+    config = SamplerConfig(perturb_seconds=args.perturb_seconds, max_force=args.max_force,
+                           max_target_offset=args.max_offset, time_limit=args.time_limit,
+                           settle_seconds=args.settle_seconds, chunk_size=args.chunk_size)
+    s = sample_job.run(args.model, args.controller, args.n, args.seed, args.out, config,
+                       overwrite=args.overwrite, progress=not args.no_progress,
+                       chunk_timeout=args.chunk_timeout)
+    if s["already_complete"]:
+        text = f"{s['out']}: already complete ({s['n']} samples); nothing to do"
+    else:
+        rate = f"{s['samples_per_s']:.1f} samples/s" if s["samples_per_s"] else "resumed"
+        text = (f"{s['out']}: n={s['n']} successes={s['n_success']} failures={s['n_failure']}"
+                f" diverged={s['n_diverged']} wall={s['wall_s']:.1f} s ({rate}"
+                f"{', resumed after shard ' + str(s['resumed_shards'] - 1) if s['resumed_shards'] else ''})")
+    _emit(args, s, text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mjx-compose", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -67,6 +88,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--push-duration", type=float, default=0.2)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_run)
+
+    from mjx_compose.sampler import SamplerConfig
+    d = SamplerConfig()
+    p = sub.add_parser("sample", help="batch-label a pre-condition dataset")
+    p.add_argument("--model", required=True)
+    p.add_argument("--controller", required=True)
+    p.add_argument("--n", type=int, required=True, help="number of samples")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="dataset folder")
+    p.add_argument("--max-force", type=float, default=d.max_force, help="N, push bound")
+    p.add_argument("--max-offset", type=float, default=d.max_target_offset,
+                   help="rad, joint target offset bound")
+    p.add_argument("--perturb-seconds", type=float, default=d.perturb_seconds)
+    p.add_argument("--time-limit", type=float, default=d.time_limit,
+                   help="s of controller rollout before a sample counts as failed")
+    p.add_argument("--settle-seconds", type=float, default=d.settle_seconds)
+    p.add_argument("--chunk-size", type=int, default=d.chunk_size)
+    p.add_argument("--chunk-timeout", type=float, default=1800.0,
+                   help="s; a chunk running longer ends the run with an error")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a dataset with another config in --out")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_sample)
     return parser
 
 
@@ -78,8 +123,23 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        # Worker threads may still be inside XLA: leave without waiting for them.
+        _hard_exit("interrupted; finished shards are kept, rerun the same command to resume", 130)
+    except RuntimeError as err:
+        from mjx_compose.sample_job import ChunkTimeout
+
+        if isinstance(err, ChunkTimeout):
+            _hard_exit(str(err), 3)
+        raise
+
+
+def _hard_exit(message: str, code: int):
+    import os
+
+    print(f"error: {message}", file=sys.stderr)
+    sys.stderr.flush()
+    sys.stdout.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":

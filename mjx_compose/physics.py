@@ -5,6 +5,7 @@ Every function here is pure, float32, and works on one figure or under `vmap`.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -96,6 +97,7 @@ def control_step(model: Model, data: mjx.Data, command: Command,
     return mjx.step(model.mjx_model, data)
 
 
+@functools.partial(jax.jit, static_argnums=0)
 def make_data(model: Model, qpos, qvel) -> mjx.Data:
     """MJX data at a given state, with positions, velocities and sensors computed."""
     data = mjx.make_data(model.mjx_model)

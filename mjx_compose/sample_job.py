@@ -1,0 +1,137 @@
+"""The `mjx-compose sample` job: sample chunk by chunk into a dataset folder, resumably."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import pathlib
+import time
+
+import jax
+import mujoco
+import numpy as np
+
+from mjx_compose import dataset
+from mjx_compose.errors import UserError
+from mjx_compose.model import load_model
+from mjx_compose.sampler import DIVERGED, SUCCESS, Sampler, SamplerConfig, feature_names
+
+DEFAULT_CHUNK_TIMEOUT = 1800.0  # s; DESIGN.md records XLA runs that hung forever
+
+
+class ChunkTimeout(RuntimeError):
+    """A compiled chunk did not return in time (a hung XLA run)."""
+
+
+def _identity(meta: dict) -> dict:
+    keys = ("format", "model", "model_sha256", "controller", "seed", "n", "config",
+            "chunk_size", "feature_names")
+    return {k: meta.get(k) for k in keys}
+
+
+def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:
+    """Returns how many shards are already done. Never deletes anything but our own
+    files, and only with `overwrite`."""
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    ours = list(folder.glob("shard-*.npz")) + list(folder.glob(".shard-*.tmp-*"))
+    meta_file = folder / "meta.json"
+    if overwrite:
+        for path in ours + ([meta_file] if meta_file.exists() else []):
+            path.unlink()
+        return 0
+    if not meta_file.exists():
+        if ours:
+            raise UserError(f"{folder}: holds shards but no meta.json; use --overwrite to replace")
+        return 0
+    old = dataset.read_meta(folder)
+    if _identity(old) != _identity(meta):
+        changed = [k for k, v in _identity(meta).items() if _identity(old)[k] != v]
+        raise UserError(f"{folder}: holds a dataset with a different {', '.join(changed)}; "
+                        f"use --overwrite to replace it or choose another --out")
+    done = 0
+    while dataset.shard_path(folder, done).exists() and done < meta["n_shards"]:
+        dataset.read_shard(folder, done, len(meta["feature_names"]))  # whole, or an error
+        done += 1
+    return done
+
+
+def _counts(folder: pathlib.Path, meta: dict, shards: int) -> dict:
+    outcome = np.concatenate([dataset.read_shard(folder, i, len(meta["feature_names"])).outcome
+                              for i in range(shards)]) if shards else np.zeros(0)
+    return {"n_success": int(np.sum(outcome == SUCCESS)),
+            "n_failure": int(np.sum((outcome != SUCCESS) & (outcome != DIVERGED))),
+            "n_diverged": int(np.sum(outcome == DIVERGED))}
+
+
+def run(model_name: str, controller_name: str, n: int, seed: int, out,
+        config: SamplerConfig, overwrite: bool = False, progress: bool = True,
+        chunk_timeout: float = DEFAULT_CHUNK_TIMEOUT) -> dict:
+    from controllers import make_controller
+
+    model = load_model(model_name)
+    controller = make_controller(model_name, controller_name)
+    if n < 1:
+        raise UserError(f"--n must be at least 1, got {n}")
+    config.validate()
+    folder = pathlib.Path(out)
+    n_shards = -(-n // config.chunk_size)
+    meta = {
+        "format": dataset.FORMAT, "model": model_name, "model_sha256": model.xml_sha256,
+        "controller": controller_name, "seed": seed, "n": n,
+        "feature_names": feature_names(model), "config": config.to_dict(),
+        "chunk_size": config.chunk_size, "n_shards": n_shards, "complete": False,
+        "n_success": 0, "n_failure": 0, "n_diverged": 0,
+        "devices": [str(d) for d in jax.devices()],
+        "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__},
+    }
+    done = _prepare_folder(folder, meta, overwrite)
+    if done == n_shards and (folder / "meta.json").exists() and dataset.read_meta(folder)["complete"]:
+        summary = dict(_counts(folder, meta, n_shards), n=n, wall_s=0.0, samples_per_s=None,
+                       resumed_shards=done, out=str(folder), already_complete=True)
+        return summary
+    dataset.write_meta(folder, meta)
+
+    start = time.perf_counter()
+    sampler = Sampler(model, controller, config, seed)
+    bar = _progress_bar(n, done * config.chunk_size, progress)
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+    successes = _counts(folder, meta, done)["n_success"]
+    sampled = 0
+    try:
+        for i in range(done, n_shards):
+            lo, hi = i * config.chunk_size, min((i + 1) * config.chunk_size, n)
+            future = pool.submit(sampler.run, np.arange(lo, hi))
+            try:
+                batch = future.result(timeout=chunk_timeout)
+            except concurrent.futures.TimeoutError:
+                raise ChunkTimeout(
+                    f"chunk {i} (samples {lo}-{hi - 1}) did not finish within {chunk_timeout:.0f} s;"
+                    f" shards 0-{i - 1} are valid; rerun the same command to resume") from None
+            dataset.write_shard(folder, i, batch)
+            sampled += hi - lo
+            successes += int(np.sum(batch.outcome == SUCCESS))
+            if bar is not None:
+                bar.set_description("sampling")
+                bar.update(hi - lo)
+                bar.set_postfix(success=f"{successes / max(bar.n, 1):.2f}")
+    finally:
+        pool.shutdown(wait=False)
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - start
+    meta.update(_counts(folder, meta, n_shards), complete=True, wall_s=round(wall, 2))
+    dataset.write_meta(folder, meta)
+    return {"n": n, "n_success": meta["n_success"], "n_failure": meta["n_failure"],
+            "n_diverged": meta["n_diverged"], "wall_s": round(wall, 2),
+            "samples_per_s": round(sampled / wall, 2) if sampled else None,
+            "resumed_shards": done, "out": str(folder), "already_complete": False}
+
+
+def _progress_bar(total: int, initial: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="sample", dynamic_ncols=True,
+                desc="compiling, sampling", smoothing=0.3)
