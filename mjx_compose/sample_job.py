@@ -13,7 +13,7 @@ import numpy as np
 from mjx_compose import dataset
 from mjx_compose.errors import UserError
 from mjx_compose.model import load_model
-from mjx_compose.sampler import DIVERGED, SUCCESS, Sampler, SamplerConfig, feature_names
+from mjx_compose.sampler import DIVERGED, SUCCESS, SamplerConfig, feature_names, sampler_for
 
 DEFAULT_CHUNK_TIMEOUT = 1800.0  # s; DESIGN.md records XLA runs that hung forever
 
@@ -93,7 +93,7 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     dataset.write_meta(folder, meta)
 
     start = time.perf_counter()
-    sampler = Sampler(model, controller, config, seed)
+    sampler = sampler_for(model, controller, config.chunk_size)
     bar = _progress_bar(n, done * config.chunk_size, progress)
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
     successes = _counts(folder, meta, done)["n_success"]
@@ -101,7 +101,7 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     try:
         for i in range(done, n_shards):
             lo, hi = i * config.chunk_size, min((i + 1) * config.chunk_size, n)
-            future = pool.submit(sampler.run, np.arange(lo, hi))
+            future = pool.submit(sampler.run, np.arange(lo, hi), config, seed)
             try:
                 batch = future.result(timeout=chunk_timeout)
             except concurrent.futures.TimeoutError:

@@ -35,7 +35,7 @@ from mjx_compose import physics, sensors as sensing
 from mjx_compose.controller import Controller
 from mjx_compose.errors import UserError
 from mjx_compose.model import Model
-from mjx_compose.rollout import controller_step, initial_memory
+from mjx_compose.rollout import initial_memory
 
 RUNNING, SUCCESS, FAILURE, DIVERGED = 0, 1, 2, 3
 
@@ -43,14 +43,15 @@ RUNNING, SUCCESS, FAILURE, DIVERGED = 0, 1, 2, 3
 @dataclass(frozen=True)
 class SamplerConfig:
     perturb_seconds: float = 0.3
+    min_force: float = 0.0  # N
     max_force: float = 250.0  # N
     max_target_offset: float = 0.15  # rad
     time_limit: float = 4.0  # s of controller rollout
     settle_seconds: float = 0.25  # post-conditions must hold this long
-    chunk_size: int = 512  # samples per compiled call and per shard file
+    chunk_size: int = 2048  # samples per compiled call and per shard file
 
     def validate(self) -> None:
-        for name in ("perturb_seconds", "max_force", "max_target_offset"):
+        for name in ("perturb_seconds", "min_force", "max_force", "max_target_offset"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise UserError(f"{name} must be a non-negative finite number, got {value}")
@@ -58,6 +59,8 @@ class SamplerConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise UserError(f"{name} must be a positive finite number, got {value}")
+        if self.min_force > self.max_force:
+            raise UserError(f"min_force {self.min_force} exceeds max_force {self.max_force}")
         if self.chunk_size < 1:
             raise UserError(f"chunk_size must be at least 1, got {self.chunk_size}")
 
@@ -103,7 +106,26 @@ def features(model: Model, data, obs: sensing.Sensors) -> jax.Array:
                             obs.com_vel, obs.com_margin[None], obs.up])
 
 
-def random_perturbation(model: Model, config: SamplerConfig, key):
+class Params(NamedTuple):
+    """The run's numbers, passed as arrays so one compiled program serves every seed and bound."""
+
+    seed: jax.Array
+    min_force: jax.Array
+    max_force: jax.Array
+    max_target_offset: jax.Array
+    perturb_steps: jax.Array
+    max_steps: jax.Array
+    settle_steps: jax.Array
+
+    @staticmethod
+    def of(config: SamplerConfig, seed: int, dt: float) -> "Params":
+        steps = lambda seconds: np.int32(round(seconds / dt))  # noqa: E731
+        return Params(np.uint32(seed), np.float32(config.min_force), np.float32(config.max_force),
+                      np.float32(config.max_target_offset), steps(config.perturb_seconds),
+                      steps(config.time_limit), np.maximum(steps(config.settle_seconds), 1))
+
+
+def random_perturbation(model: Model, params: Params, key):
     k_dir, k_mag, k_off = jax.random.split(key, 3)
     if model.planar:
         angle = jax.random.uniform(k_dir, (), minval=-jnp.pi, maxval=jnp.pi)
@@ -111,119 +133,174 @@ def random_perturbation(model: Model, config: SamplerConfig, key):
     else:
         v = jax.random.normal(k_dir, (3,))
         direction = v / jnp.maximum(jnp.linalg.norm(v), 1e-6)
-    force = direction * jax.random.uniform(k_mag, (), maxval=config.max_force)
-    offset = jax.random.uniform(k_off, (model.nu,), minval=-config.max_target_offset,
-                                maxval=config.max_target_offset)
-    return force.astype(jnp.float32), offset.astype(jnp.float32)
+    magnitude = jax.random.uniform(k_mag, (), minval=params.min_force, maxval=params.max_force)
+    offset = params.max_target_offset * jax.random.uniform(k_off, (model.nu,), minval=-1.0,
+                                                           maxval=1.0)
+    return (direction * magnitude).astype(jnp.float32), offset.astype(jnp.float32)
 
 
-class _World(NamedTuple):
+class _Lanes(NamedTuple):
+    """The figures being simulated on one device; each lane runs one sample at a time."""
+
     data: object
     memory: object
+    slot: jax.Array  # local sample slot the lane works on, -1 when idle
+    step: jax.Array  # steps since the sample started (perturbation included)
+    settled: jax.Array  # consecutive steps with the post-conditions holding
+    force: jax.Array
+    offset: jax.Array
+
+
+class _Results(NamedTuple):
+    x: jax.Array
     outcome: jax.Array
-    settled: jax.Array  # consecutive steps with post-conditions holding
     steps: jax.Array
+    force: jax.Array
 
 
 class Sampler:
-    """Compiled sampler for one (model, controller, config); reuse it across chunks."""
+    """Compiled sampler for one (model, controller, chunk size); reuse it across chunks.
 
-    def __init__(self, model: Model, controller: Controller, config: SamplerConfig,
-                 seed: int, devices=None):
-        config.validate()
+    Each device keeps `lanes_per_device` figures in flight; when a lane's sample ends,
+    the lane resets to the nominal state and takes the device's next sample, so the
+    batch stays full however early individual rollouts end.
+    """
+
+    def __init__(self, model: Model, controller: Controller, chunk_size: int,
+                 lanes_per_device: int = 64, devices=None):
         nominal = controller.nominal_state(model)
         if nominal is None:
             raise UserError(f"controller {controller.name!r} has no nominal state to sample from")
-        self.model, self.controller, self.config, self.seed = model, controller, config, seed
+        self.model, self.controller = model, controller
         self.devices = list(devices or jax.devices())
         self.mesh = Mesh(np.array(self.devices), ("batch",))
+        self.batch_size = -(-chunk_size // len(self.devices)) * len(self.devices)
+        self.lanes = min(lanes_per_device, self.batch_size // len(self.devices))
         self.nominal = tuple(np.asarray(a, np.float32) for a in nominal)
-        self.perturb_steps = int(round(config.perturb_seconds / model.dt))
-        self.max_steps = int(round(config.time_limit / model.dt))
-        self.settle_steps = max(1, int(round(config.settle_seconds / model.dt)))
-        self._nominal_command = self._command_at_nominal()
         self._run = self._compile()
 
-    def _command_at_nominal(self) -> physics.Command:
+    # -- the per-device program -------------------------------------------------
+    def _nominal(self):
         data = physics.make_data(self.model, *self.nominal)
         obs = sensing.read(self.model, data)
         memory = initial_memory(self.controller, data)
         command, _ = self.controller.act(obs, physics.state_of(data), memory, 0.0)
-        return jax.tree.map(np.asarray, command)
+        return data, memory, command
 
-    def padded_size(self, n: int) -> int:
-        per = len(self.devices)
-        return -(-n // per) * per
-
-    # -- the per-sample program -------------------------------------------------
-    def _start(self, index):
-        model, config = self.model, self.config
-        key = jax.random.fold_in(jax.random.PRNGKey(self.seed), index)
-        force, offset = random_perturbation(model, config, key)
-        cmd = self._nominal_command
-        command = physics.Command(jnp.asarray(cmd.target) + offset, jnp.asarray(cmd.kp),
-                                  jnp.asarray(cmd.kd), jnp.asarray(cmd.feedforward))
-        data = physics.make_data(model, *self.nominal)
-
-        def push(_, d):
-            return physics.control_step(model, d, command, force)
-
-        data = jax.lax.fori_loop(0, self.perturb_steps, push, data)
-        data = data.replace(time=jnp.zeros_like(data.time))
-        obs = sensing.read(model, data)
-        return data, features(model, data, obs), force
-
-    def _advance(self, world: _World) -> _World:
+    def _lane_step(self, params: Params, nominal_command, lane: _Lanes, global_index):
+        """One control step of one lane. Returns the lane, whether its sample ended
+        (and how), and the start-state features when the perturbation just ended."""
         model, ctrl = self.model, self.controller
-        running = world.outcome == RUNNING
-        data, memory, obs = controller_step(model, ctrl, world.data, world.memory,
-                                            world.data.time)
-        state = physics.state_of(world.data)
-        settled = jnp.where(ctrl.post(obs, state), world.settled + 1, 0)
-        failed = ~ctrl.expected(obs, state, memory)
-        steps = world.steps + 1
-        outcome = jnp.select(
-            [~physics.is_finite(data), settled >= self.settle_steps, failed,
-             steps >= self.max_steps],
-            [DIVERGED, SUCCESS, FAILURE, FAILURE], RUNNING)
-        keep = lambda new, old: jax.tree.map(  # noqa: E731
-            lambda a, b: jnp.where(running, a, b), new, old)
-        return _World(keep(data, world.data), keep(memory, world.memory),
-                      jnp.where(running, outcome, world.outcome),
-                      jnp.where(running, settled, world.settled),
-                      jnp.where(running, steps, world.steps))
+        active = lane.slot >= 0
+        perturbing = lane.step < params.perturb_steps
+        at_start = lane.step == params.perturb_steps
+        data = lane.data
+        memory = jax.tree.map(lambda fresh, old: jnp.where(at_start, fresh, old),
+                              initial_memory(ctrl, data), lane.memory)
+        obs = sensing.read(model, data)
+        state = physics.state_of(data)
+        t_active = (lane.step - params.perturb_steps) * model.dt
+        command, new_memory = ctrl.act(obs, state, memory, t_active)
+        push_command = nominal_command._replace(target=nominal_command.target + lane.offset)
+        command = jax.tree.map(lambda a, b: jnp.where(perturbing, a, b), push_command, command)
+        force = jnp.where(perturbing, lane.force, 0.0)
+        new_data = physics.control_step(model, data, command, force)
 
-    def _local_batch(self, index):
-        data, x, force = jax.vmap(self._start)(index)
-        memory = jax.vmap(lambda d: initial_memory(self.controller, d))(data)
-        finite = jax.vmap(physics.is_finite)(data)
-        outcome = jnp.where(finite, RUNNING, DIVERGED).astype(jnp.int32)
-        zeros = jnp.zeros(index.shape, jnp.int32)
-        world = _World(data, memory, outcome, zeros, zeros)
-        world = jax.lax.while_loop(lambda w: jnp.any(w.outcome == RUNNING),
-                                   jax.vmap(self._advance), world)
-        return x, world.outcome, world.steps, force
+        in_control = ~perturbing
+        settled = jnp.where(in_control & ctrl.post(obs, state), lane.settled + 1, 0)
+        failed = in_control & ~ctrl.expected(obs, state, new_memory)
+        control_steps = lane.step + 1 - params.perturb_steps
+        outcome = jnp.select(
+            [~physics.is_finite(new_data), settled >= params.settle_steps, failed,
+             control_steps >= params.max_steps],
+            [DIVERGED, SUCCESS, FAILURE, FAILURE], RUNNING)
+        outcome = jnp.where(active, outcome, RUNNING)
+        lane = lane._replace(data=new_data, memory=jnp_select_tree(perturbing, memory, new_memory),
+                             step=lane.step + 1, settled=settled)
+        return lane, outcome, jnp.maximum(control_steps, 0), features(model, data, obs), at_start
+
+    def _refill(self, params: Params, nominal, lane: _Lanes, done, next_slot, index):
+        """Lanes whose sample ended take the next samples, reset to the nominal state."""
+        nominal_data, nominal_memory = nominal
+        rank = jnp.cumsum(done) - 1
+        new_slot = jnp.where(next_slot + rank < index.shape[0], next_slot + rank, -1)
+        slot = jnp.where(done, new_slot, lane.slot)
+        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(params.seed), i))(
+            index[jnp.maximum(new_slot, 0)])
+        force, offset = jax.vmap(lambda k: random_perturbation(self.model, params, k))(keys)
+        reset = lambda fresh, old: jax.tree.map(  # noqa: E731
+            lambda f, o: jnp.where(done.reshape((-1,) + (1,) * (o.ndim - 1)), f, o), fresh, old)
+        lanes = len(done)
+        fresh_data = jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape), nominal_data)
+        fresh_memory = jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape),
+                                    nominal_memory)
+        return _Lanes(reset(fresh_data, lane.data), reset(fresh_memory, lane.memory), slot,
+                      jnp.where(done, 0, lane.step), jnp.where(done, 0, lane.settled),
+                      reset(force, lane.force), reset(offset, lane.offset)), \
+            next_slot + jnp.sum(done)
+
+    def _local_batch(self, index, params: Params):
+        n, lanes, d = index.shape[0], self.lanes, len(feature_names(self.model))
+        nominal_data, nominal_memory, nominal_command = self._nominal()
+        results = _Results(jnp.zeros((n, d), jnp.float32), jnp.full((n,), RUNNING, jnp.int32),
+                           jnp.zeros((n,), jnp.int32), jnp.zeros((n, 3), jnp.float32))
+        idle = _Lanes(
+            jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape), nominal_data),
+            jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape), nominal_memory),
+            jnp.full((lanes,), -1, jnp.int32), jnp.zeros((lanes,), jnp.int32),
+            jnp.zeros((lanes,), jnp.int32), jnp.zeros((lanes, 3), jnp.float32),
+            jnp.zeros((lanes, self.model.nu), jnp.float32))
+        nominal = (nominal_data, nominal_memory)
+        lane, next_slot = self._refill(params, nominal, idle, jnp.ones((lanes,), bool),
+                                       jnp.int32(0), index)
+        step = jax.vmap(functools.partial(self._lane_step, params, nominal_command),
+                        in_axes=(0, None))
+
+        def body(carry):
+            lane, next_slot, results = carry
+            slot = jnp.maximum(lane.slot, 0)
+            new_lane, outcome, steps, x, at_start = step(lane, index)
+            done = (outcome != RUNNING) & (lane.slot >= 0)
+            write = lambda cond, arr, val: arr.at[  # noqa: E731
+                jnp.where(cond, slot, n)].set(val, mode="drop")
+            results = _Results(write(at_start & (lane.slot >= 0), results.x, x),
+                               write(done, results.outcome, outcome),
+                               write(done, results.steps, steps),
+                               write(done, results.force, lane.force))
+            new_lane, next_slot = self._refill(params, nominal, new_lane, done, next_slot, index)
+            return new_lane, next_slot, results
+
+        _, _, results = jax.lax.while_loop(lambda c: jnp.any(c[0].slot >= 0), body,
+                                           (lane, next_slot, results))
+        return results.x, results.outcome, results.steps, results.force
 
     def _compile(self):
         spec = PartitionSpec("batch")
         # check_vma=False: MJX's solver mixes per-device and replicated values in lax.cond.
-        mapped = jax.shard_map(self._local_batch, mesh=self.mesh, in_specs=spec,
+        replicated = Params(*([PartitionSpec()] * len(Params._fields)))
+        mapped = jax.shard_map(self._local_batch, mesh=self.mesh, in_specs=(spec, replicated),
                                out_specs=(spec, spec, spec, spec), check_vma=False)
         return jax.jit(mapped)
 
-    def run(self, indices: np.ndarray) -> Batch:
-        """Samples the given global indices (padded to the chunk size and device count)."""
+    def run(self, indices: np.ndarray, config: SamplerConfig, seed: int) -> Batch:
+        """Samples the given global indices (at most one chunk; padded to the chunk's
+        size, so one compiled program serves every call)."""
+        config.validate()
         indices = np.asarray(indices, np.int64)
-        # Every call has the chunk's shape, so one compiled program serves them all.
-        size = self.padded_size(max(len(indices), self.config.chunk_size))
-        padded = np.resize(indices, size).astype(np.int32)
+        if len(indices) > self.batch_size:
+            raise ValueError(f"{len(indices)} indices exceed the chunk size {self.batch_size}")
+        padded = np.resize(indices, self.batch_size).astype(np.int32)
         sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
         global_index = jax.make_array_from_callback(padded.shape, sharding,
                                                     lambda idx: padded[idx])
-        x, outcome, steps, force = self._run(global_index)
+        x, outcome, steps, force = self._run(global_index, Params.of(config, seed, self.model.dt))
         x, outcome, steps, force = (_gather(a)[: len(indices)] for a in (x, outcome, steps, force))
         return Batch(indices, x.astype(np.float32), outcome.astype(np.int8),
                      steps.astype(np.int32), force.astype(np.float32))
+
+
+def jnp_select_tree(pred, on_true, on_false):
+    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
 
 
 def _gather(array) -> np.ndarray:
@@ -235,8 +312,9 @@ def _gather(array) -> np.ndarray:
 
 
 @functools.cache
-def _cached_sampler(model: Model, controller: Controller, config: SamplerConfig, seed: int):
-    return Sampler(model, controller, config, seed)
+def sampler_for(model: Model, controller: Controller, chunk_size: int) -> Sampler:
+    """One compiled sampler per (model, controller, chunk size), shared by every caller."""
+    return Sampler(model, controller, chunk_size)
 
 
 def sample(model: Model, controller: Controller, n: int, seed: int,
@@ -245,7 +323,8 @@ def sample(model: Model, controller: Controller, n: int, seed: int,
     if n < 1:
         raise UserError(f"n must be at least 1, got {n}")
     config = config or default_config()
-    sampler = _cached_sampler(model, controller, config, seed)
-    parts = [sampler.run(np.arange(s, min(s + config.chunk_size, n)))
+    config.validate()
+    sampler = sampler_for(model, controller, config.chunk_size)
+    parts = [sampler.run(np.arange(s, min(s + config.chunk_size, n)), config, seed)
              for s in range(0, n, config.chunk_size)]
     return Batch(*(np.concatenate(f) for f in zip(*parts)))
