@@ -68,6 +68,20 @@ def cmd_sample(args) -> int:
     return 0
 
 
+def cmd_inspect(args) -> int:
+    from mjx_compose import dataset
+
+    (x, y, meta), diverged = dataset.load(args.data, diverged=True)
+    info = {k: meta[k] for k in ("model", "controller", "seed", "n", "n_success", "n_failure",
+                                 "n_diverged", "config")}
+    info.update(path=args.data, n_features=x.shape[1], feature_names=meta["feature_names"])
+    text = (f"{args.data}: {meta['model']}/{meta['controller']}, seed {meta['seed']}, "
+            f"{meta['n']} samples: {meta['n_success']} success, {meta['n_failure']} failure, "
+            f"{meta['n_diverged']} diverged; {x.shape[1]} features")
+    _emit(args, info, text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mjx-compose", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -112,6 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_sample)
+
+    p = sub.add_parser("inspect", help="check a dataset folder and summarize it")
+    p.add_argument("--data", required=True)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_inspect)
     return parser
 
 

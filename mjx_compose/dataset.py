@@ -99,6 +99,12 @@ def read_shard(folder: pathlib.Path, i: int, n_features: int) -> Batch:
     return batch
 
 
+def labels(outcome: np.ndarray) -> np.ndarray:
+    """+1 for success, -1 for failure, 0 for diverged (never a success label)."""
+    y = np.where(outcome == SUCCESS, 1, -1)
+    return np.where(outcome == DIVERGED, 0, y).astype(np.int8)
+
+
 def load(path, diverged: bool = False, model: str | None = None,
          controller: str | None = None):
     """Loads a complete dataset. Raises `UserError` (one line) on anything malformed.
@@ -127,6 +133,6 @@ def load(path, diverged: bool = False, model: str | None = None,
     if len(outcome) != meta["n"]:
         raise UserError(f"{folder}: shards hold {len(outcome)} samples, meta.json says {meta['n']}")
     bad = outcome == DIVERGED
-    y = np.where(outcome == SUCCESS, 1, -1).astype(np.int8)
+    y = labels(outcome)
     data = Dataset(x[~bad].astype(np.float32), y[~bad], meta)
     return (data, bad) if diverged else data

@@ -1,0 +1,81 @@
+"""The batched sampler: labels that mean what they say, bit-for-bit reproducibility."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import mjx_compose
+from controllers import make_controller
+from mjx_compose import dataset, sampler
+from mjx_compose.sampler import DIVERGED, FAILURE, SUCCESS
+
+# One compiled program serves every test here: only the chunk size is static.
+CONFIG = sampler.SamplerConfig(chunk_size=64, time_limit=2.0)
+N = 64
+
+
+def run(seed=0, **changes):
+    model = mjx_compose.load_model("planar")
+    ctrl = make_controller("planar", "balance")
+    return sampler.sample(model, ctrl, N, seed, dataclasses.replace(CONFIG, **changes))
+
+
+def test_same_seed_same_bits_and_another_seed_differs():
+    a, b, c = run(seed=0), run(seed=0), run(seed=1)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.outcome, b.outcome)
+    np.testing.assert_array_equal(a.force, b.force)
+    assert not np.array_equal(a.x, c.x)
+    assert not np.array_equal(a.force, c.force)
+
+
+def test_default_bounds_give_both_classes():
+    outcome = run().outcome
+    assert np.sum(outcome == SUCCESS) >= N // 10
+    assert np.sum(outcome == FAILURE) >= N // 10
+
+
+def test_unperturbed_nominal_start_succeeds():
+    batch = run(max_force=0.0, max_target_offset=0.0)
+    assert np.all(batch.outcome == SUCCESS)
+    assert np.all(batch.force == 0)
+    np.testing.assert_allclose(batch.x, batch.x[:1].repeat(N, 0))  # all the same start
+
+
+def test_push_far_past_the_bound_fails():
+    batch = run(min_force=1500.0, max_force=1500.0)
+    np.testing.assert_allclose(np.linalg.norm(batch.force, axis=1), 1500.0, rtol=1e-5)
+    sideways = np.abs(batch.force[:, 0]) > 1000.0  # a mostly vertical push may not topple it
+    assert np.sum(sideways) > N // 3
+    assert np.all(batch.outcome[sideways] == FAILURE)
+
+
+def test_exploding_rollout_is_diverged_and_never_labelled():
+    batch = run(min_force=1e30, max_force=1e30)
+    assert np.all(batch.outcome == DIVERGED)
+    assert not np.any(dataset.labels(batch.outcome) == 1)
+    assert np.all(dataset.labels(batch.outcome) == 0)
+
+
+def test_larger_pushes_succeed_less_often():
+    batch = run(seed=3)
+    force = np.linalg.norm(batch.force, axis=1)
+    small = batch.outcome[force < 80] == SUCCESS
+    large = batch.outcome[force > 170] == SUCCESS
+    assert small.mean() > large.mean()
+
+
+def test_feature_names_match_the_feature_vector():
+    model = mjx_compose.load_model("planar")
+    names = sampler.feature_names(model)
+    assert run().x.shape == (N, len(names))
+    assert "qpos:root_x" not in names and "qpos:root_z" in names
+
+
+@pytest.mark.parametrize("changes", [dict(max_force=-1.0), dict(time_limit=0.0),
+                                     dict(min_force=10.0, max_force=5.0),
+                                     dict(max_target_offset=float("nan"))])
+def test_bad_config_is_a_user_error(changes):
+    with pytest.raises(mjx_compose.UserError):
+        dataclasses.replace(CONFIG, **changes).validate()
