@@ -63,6 +63,8 @@ class Model:
     pelvis_body: int
     contact_geoms: dict[str, np.ndarray] = field(repr=False)
     support_geoms: np.ndarray = field(repr=False)
+    # sensordata addresses (k, 3) and radii (k,) of each part's contact-geom end points
+    contact_points: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False)
 
     @property
     def total_mass(self) -> float:
@@ -146,7 +148,21 @@ def load_model(name: str) -> Model:
         pelvis_body=mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, "pelvis"),
         contact_geoms={p: np.array([geom_id(g) for g in gs]) for p, gs in PART_GEOMS.items()},
         support_geoms=np.array([geom_id(g) for g in SUPPORT_GEOMS]),
+        contact_points={**{p: _points(mj_model, gs) for p, gs in PART_GEOMS.items()},
+                        "support": _points(mj_model, SUPPORT_GEOMS)},
     )
+
+
+def _points(mj_model: mujoco.MjModel, geoms) -> tuple[np.ndarray, np.ndarray]:
+    """Sensordata addresses and radii of the end-point sensors of the given geoms."""
+    addresses, radii = [], []
+    for g in geoms:
+        gid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, g)
+        for end in range(2 if mj_model.geom_type[gid] == mujoco.mjtGeom.mjGEOM_CAPSULE else 1):
+            sid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, f"{g}{end}")
+            addresses.append(mj_model.sensor_adr[sid] + np.arange(3))
+            radii.append(mj_model.geom_size[gid, 0])
+    return np.array(addresses), np.array(radii, np.float32)
 
 
 def _skeleton_dof_names(mj_model: mujoco.MjModel) -> list[str]:

@@ -223,7 +223,8 @@ class Sampler:
         """Lanes whose sample ended take the next samples, reset to the nominal state."""
         nominal_data, nominal_memory = nominal
         rank = jnp.cumsum(done) - 1
-        new_slot = jnp.where(next_slot + rank < index.shape[0], next_slot + rank, -1)
+        samples = jnp.sum(index >= 0)  # padding (index -1) sits at the end and is skipped
+        new_slot = jnp.where(next_slot + rank < samples, next_slot + rank, -1)
         slot = jnp.where(done, new_slot, lane.slot)
         keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(params.seed), i))(
             index[jnp.maximum(new_slot, 0)])
@@ -283,18 +284,24 @@ class Sampler:
         return jax.jit(mapped)
 
     def run(self, indices: np.ndarray, config: SamplerConfig, seed: int) -> Batch:
-        """Samples the given global indices (at most one chunk; padded to the chunk's
-        size, so one compiled program serves every call)."""
+        """Samples the given global indices (at most one chunk). The chunk is padded with
+        index -1, which no lane takes, so one compiled program serves every call."""
         config.validate()
         indices = np.asarray(indices, np.int64)
         if len(indices) > self.batch_size:
             raise ValueError(f"{len(indices)} indices exceed the chunk size {self.batch_size}")
-        padded = np.resize(indices, self.batch_size).astype(np.int32)
+        # Spread a short chunk evenly over the devices, padding at the end of each block.
+        devices = len(self.devices)
+        block = self.batch_size // devices
+        counts = [len(part) for part in np.array_split(indices, devices)]
+        positions = np.concatenate([k * block + np.arange(c) for k, c in enumerate(counts)])
+        padded = np.full(self.batch_size, -1, np.int32)
+        padded[positions] = indices
         sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
         global_index = jax.make_array_from_callback(padded.shape, sharding,
                                                     lambda idx: padded[idx])
         x, outcome, steps, force = self._run(global_index, Params.of(config, seed, self.model.dt))
-        x, outcome, steps, force = (_gather(a)[: len(indices)] for a in (x, outcome, steps, force))
+        x, outcome, steps, force = (_gather(a)[positions] for a in (x, outcome, steps, force))
         return Batch(indices, x.astype(np.float32), outcome.astype(np.int8),
                      steps.astype(np.int32), force.astype(np.float32))
 

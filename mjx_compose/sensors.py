@@ -1,9 +1,10 @@
 """The sensors of PAPER.md section II, computed once per step and shared by every controller.
 
 `read(model, data)` returns a `Sensors` pytree. It reads MJCF `<sensor>` outputs
-(`subtreecom`, `subtreelinvel`, `framepos`, `framelinvel`, `framexaxis`, `framezaxis`)
-and derives the rest from fields every backend computes (`geom_xpos`, `geom_xmat`,
-`qfrc_constraint`, `qacc`), so MJX and MuJoCo C data give the same numbers. Works
+(`subtreecom`, `subtreelinvel`, `framelinvel`, `framexaxis`, `framezaxis`, and a `framepos`
+at each end sphere of every contact geom) and derives the rest in JAX; only the two
+accelerations come from `qfrc_constraint` and `qacc`. So MJX data, MuJoCo C data and a
+`mujoco.rollout` sensordata array all give the same numbers. Works
 under `jit` and `vmap`. Like MuJoCo's own sensors after `mj_step`, the values describe
 the state at the start of the last step.
 
@@ -69,30 +70,12 @@ def _sensor_slice(model: Model, name: str) -> slice:
     return slice(adr, adr + int(mj.sensor_dim[i]))
 
 
-def _geom_ends(model: Model, geom_xpos, geom_xmat, geoms: np.ndarray):
-    """Both end-sphere centres of each capsule (a sphere's twice), shape (2, g, 3)."""
-    half = np.where(model.mj_model.geom_type[geoms] == 3, model.mj_model.geom_size[geoms, 1], 0.0)
-    axis = geom_xmat[geoms].reshape(-1, 3, 3)[:, :, 2]
-    centre = geom_xpos[geoms]
-    offset = jnp.asarray(half, jnp.float32)[:, None] * axis
-    return jnp.stack([centre + offset, centre - offset])
-
-
-def geom_heights(model: Model, geom_xpos, geom_xmat, geoms: np.ndarray):
-    """Height of each sphere/capsule geom's lowest point above the floor (z = 0)."""
-    ends = _geom_ends(model, geom_xpos, geom_xmat, geoms)
-    radius = jnp.asarray(model.mj_model.geom_size[geoms, 0], jnp.float32)
-    return jnp.min(ends[..., 2], axis=0) - radius
-
-
-def support_points(model: Model, geom_xpos, geom_xmat):
-    """Ground points under both ends of the heel/toe capsules and their heights, (8, 3), (8,)."""
-    geoms = model.support_geoms
-    ends = _geom_ends(model, geom_xpos, geom_xmat, geoms)  # (2, 4, 3)
-    radius = jnp.asarray(model.mj_model.geom_size[geoms, 0], jnp.float32)
-    points = jnp.swapaxes(ends, 0, 1).reshape(-1, 3)  # heel_l a, heel_l b, toe_l a, ...
-    height = points[:, 2] - jnp.repeat(radius, 2)
-    return points.at[:, 2].set(0.0), height
+def point_heights(model: Model, sensordata, part: str):
+    """Ground points under a part's contact-geom end spheres and their heights above z = 0."""
+    addresses, radii = model.contact_points[part]
+    centres = sensordata[addresses]  # (k, 3)
+    height = centres[:, 2] - radii
+    return centres.at[:, 2].set(0.0), height
 
 
 def interval_margin(x, points, valid):
@@ -159,28 +142,29 @@ def _root_linear(model: Model, generalized):
 
 
 def read(model: Model, data) -> Sensors:
-    """All sensors of one figure (vmap for a batch)."""
-    sd = data.sensordata
-    get = lambda name: sd[_sensor_slice(model, name)]  # noqa: E731
-    mass = model.total_mass
+    """All sensors of one figure from MJX or MuJoCo data (vmap for a batch)."""
     external = data.xfrc_applied[:, :3].sum(axis=0)
     # Root translation rows of the equations of motion: M a_com = m g + contact + applied.
-    com_acc = GRAVITY + (_root_linear(model, data.qfrc_constraint) + external) / mass
-    pelvis_acc = _root_linear(model, data.qacc)
+    com_acc = GRAVITY + (_root_linear(model, data.qfrc_constraint) + external) / model.total_mass
+    return from_sensordata(model, data.sensordata, com_acc, _root_linear(model, data.qacc))
 
-    points, height = support_points(model, data.geom_xpos, data.geom_xmat)
+
+def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
+    """Sensors from the MJCF sensor outputs alone, given the two accelerations (which no
+    MuJoCo sensor reports): the path for backends that return only `sensordata`."""
+    get = lambda name: sensordata[_sensor_slice(model, name)]  # noqa: E731
+    points, height = point_heights(model, sensordata, "support")
     valid = height < CONTACT_DISTANCE
-    flags = {part: jnp.any(geom_heights(model, data.geom_xpos, data.geom_xmat,
-                                        model.contact_geoms[part]) < CONTACT_DISTANCE)
+    flags = {part: jnp.any(point_heights(model, sensordata, part)[1] < CONTACT_DISTANCE)
              for part in CONTACT_PARTS}
     com_pos, pelvis_pos = get("com_pos"), get("pelvis_pos")
     return Sensors(
         com_pos=com_pos,
         com_vel=get("com_vel"),
-        com_acc=com_acc,
+        com_acc=jnp.asarray(com_acc, jnp.float32),
         pelvis_pos=pelvis_pos,
         pelvis_vel=get("pelvis_vel"),
-        pelvis_acc=pelvis_acc,
+        pelvis_acc=jnp.asarray(pelvis_acc, jnp.float32),
         support_vertices=points,
         support_valid=valid,
         com_margin=support_margin(model, com_pos, points, valid),

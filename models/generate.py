@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import re
 from dataclasses import dataclass
 
 H = 1.80
@@ -128,6 +129,7 @@ class Writer:
         self.planar = planar
         self.actuated: list[tuple[str, float]] = []
         self.pairs: list[str] = []
+        self.sites: list[str] = []
         self.lines: list[str] = []
 
     def joint(self, name: str, axis: tuple[float, float, float], lo: float, hi: float,
@@ -137,8 +139,19 @@ class Writer:
                 f'class="actuated"/>')
 
     def contact_geom(self, name: str, body_geom: str) -> str:
+        """A floor-contact geom plus a site at each end-sphere centre (one for a sphere),
+        whose `framepos` sensors let every backend locate the geom's lowest point."""
         self.pairs.append(name)
-        return body_geom.replace("<geom ", f'<geom name="{name}" class="contact" ', 1)
+        geom = body_geom.replace("<geom ", f'<geom name="{name}" class="contact" ', 1)
+        fromto = re.search(r'fromto="([^"]+)"', body_geom)
+        ends = ([fromto.group(1).split()[:3], fromto.group(1).split()[3:]] if fromto
+                else [re.search(r'pos="([^"]+)"', body_geom).group(1).split()])
+        sites = []
+        for i, end in enumerate(ends):
+            site = f"{name}{i}"
+            self.sites.append(site)
+            sites.append(f'<site name="{site}" pos="{" ".join(end)}" size="0.005" group="4"/>')
+        return " ".join([geom] + sites)
 
 
 def side_sign(side: str) -> int:
@@ -272,6 +285,8 @@ def render(w: Writer, body: list[str]) -> str:
     pairs = "\n    ".join(f'<pair geom1="floor" geom2="{g}"/>' for g in w.pairs)
     motors = "\n    ".join(
         f'<motor name="{j}" joint="{j}" ctrlrange="{-t} {t}"/>' for j, t in w.actuated)
+    points = "\n    ".join(f'<framepos name="{site}" objtype="site" objname="{site}"/>'
+                            for site in w.sites)
     indent = "    "
     bodies = "\n".join(indent + line for line in body)
     title = ("the paper's planar 'Terminator' robot: 16 DOF in the sagittal (x-z) plane"
@@ -340,6 +355,7 @@ def render(w: Writer, body: list[str]) -> str:
     <framelinvel name="pelvis_vel" objtype="body" objname="pelvis"/>
     <framexaxis name="pelvis_facing" objtype="xbody" objname="pelvis"/>
     <framezaxis name="pelvis_up" objtype="xbody" objname="pelvis"/>
+    {points}
   </sensor>
 </mujoco>
 <!-- {dof} degrees of freedom -->

@@ -59,11 +59,11 @@
     <joint name="root_z" type="slide" axis="0 0 1" class="root"/>
     <joint name="root_pitch" type="hinge" axis="0 1 0" class="root"/>
     <inertial pos="0 0 0" mass="12.7189" diaginertia="0.160974 0.128779 0.160974"/>
-    <geom name="pelvis_c" class="contact" type="sphere" size="0.12" pos="0 0 0"/>
+    <geom name="pelvis_c" class="contact" type="sphere" size="0.12" pos="0 0 0"/> <site name="pelvis_c0" pos="0 0 0" size="0.005" group="4"/>
     <body name="torso" pos="0 0 0.1">
     <joint name="waist" axis="0 1 0" range="-0.785398163 1.57079633" class="actuated"/>
     <inertial pos="0 0 0.213192" mass="31.7973" diaginertia="0.582602 0.582602 0.268688"/>
-    <geom name="torso_c" class="contact" type="capsule" size="0.13" fromto="0 0 0.08 0 0 0.2584"/>
+    <geom name="torso_c" class="contact" type="capsule" size="0.13" fromto="0 0 0.08 0 0 0.2584"/> <site name="torso_c0" pos="0 0 0.08" size="0.005" group="4"/> <site name="torso_c1" pos="0 0 0.2584" size="0.005" group="4"/>
     <body name="neck" pos="0 0 0.3384">
     <joint name="neck" axis="0 1 0" range="-0.872664626 1.57079633" class="actuated"/>
     <inertial pos="0 0 0.0468" mass="0.98527" diaginertia="0.00211503 0.00211503 0.00123159"/>
@@ -71,7 +71,7 @@
     <body name="head" pos="0 0 0.0936">
     <joint name="head" axis="0 1 0" range="-0.785398163 0.785398163" class="actuated"/>
     <inertial pos="0 0 0.11" mass="6.2699" diaginertia="0.336483 0.336483 0.0313495"/>
-    <geom name="head_c" class="contact" type="sphere" size="0.11" pos="0.01 0 0.11"/>
+    <geom name="head_c" class="contact" type="sphere" size="0.11" pos="0.01 0 0.11"/> <site name="head_c0" pos="0.01 0 0.11" size="0.005" group="4"/>
     </body></body>
     <body name="upper_arm_l" pos="0 0.189 0.2984">
     <joint name="shoulder_l" axis="0 -1 0" range="-1.3962634 2.7925268" class="actuated"/>
@@ -81,7 +81,7 @@
     <joint name="elbow_l" axis="0 -1 0" range="0 2.0943951" class="actuated"/>
     <inertial pos="0 0 -0.17923" mass="1.97054" diaginertia="0.0298076 0.0298076 0.00157643"/>
     <geom type="capsule" size="0.04" fromto="0 0 0 0 0 -0.2628"/>
-    <geom name="hand_l_c" class="contact" type="sphere" size="0.045" pos="0 0 -0.3428"/>
+    <geom name="hand_l_c" class="contact" type="sphere" size="0.045" pos="0 0 -0.3428"/> <site name="hand_l_c0" pos="0 0 -0.3428" size="0.005" group="4"/>
     </body></body>
     <body name="upper_arm_r" pos="0 -0.189 0.2984">
     <joint name="shoulder_r" axis="0 -1 0" range="-1.3962634 2.7925268" class="actuated"/>
@@ -91,40 +91,40 @@
     <joint name="elbow_r" axis="0 -1 0" range="0 2.0943951" class="actuated"/>
     <inertial pos="0 0 -0.17923" mass="1.97054" diaginertia="0.0298076 0.0298076 0.00157643"/>
     <geom type="capsule" size="0.04" fromto="0 0 0 0 0 -0.2628"/>
-    <geom name="hand_r_c" class="contact" type="sphere" size="0.045" pos="0 0 -0.3428"/>
+    <geom name="hand_r_c" class="contact" type="sphere" size="0.045" pos="0 0 -0.3428"/> <site name="hand_r_c0" pos="0 0 -0.3428" size="0.005" group="4"/>
     </body></body>
     </body>
     <body name="thigh_l" pos="0 0.09 -0.08">
     <joint name="hip_l" axis="0 1 0" range="-2.87979327 0.785398163" class="actuated"/>
     <inertial pos="0 0 -0.190953" mass="8.957" diaginertia="0.181738 0.181738 0.0219446"/>
-    <geom name="thigh_l_c" class="contact" type="capsule" size="0.07" fromto="0 0 -0.05 0 0 -0.361"/>
+    <geom name="thigh_l_c" class="contact" type="capsule" size="0.07" fromto="0 0 -0.05 0 0 -0.361"/> <site name="thigh_l_c0" pos="0 0 -0.05" size="0.005" group="4"/> <site name="thigh_l_c1" pos="0 0 -0.361" size="0.005" group="4"/>
     <body name="shank_l" pos="0 0 -0.441">
     <joint name="knee_l" axis="0 1 0" range="0 2.87979327" class="actuated"/>
     <inertial pos="0 0 -0.191732" mass="4.165" diaginertia="0.0744809 0.0744809 0.00629957"/>
-    <geom name="knee_l_c" class="contact" type="sphere" size="0.055" pos="0.03 0 0"/>
+    <geom name="knee_l_c" class="contact" type="sphere" size="0.055" pos="0.03 0 0"/> <site name="knee_l_c0" pos="0.03 0 0" size="0.005" group="4"/>
     <geom type="capsule" size="0.05" fromto="0 0 -0.05 0 0 -0.4428"/>
     <body name="foot_l" pos="0 0 -0.4428">
     <joint name="ankle_l" axis="0 1 0" range="-0.785398163 0.872664626" class="actuated"/>
     <inertial pos="0.0768 0 -0.04212" mass="1.29876" diaginertia="0.00207802 0.0219356 0.0219356"/>
     <geom type="capsule" size="0.035" fromto="-0.03 0 -0.035 0.1936 0 -0.045"/>
-    <geom name="heel_l_c" class="contact" type="capsule" size="0.03" fromto="-0.03 -0.025 -0.0402 -0.03 0.025 -0.0402"/>
-    <geom name="toe_l_c" class="contact" type="capsule" size="0.02" fromto="0.1936 -0.04 -0.0502 0.1936 0.04 -0.0502"/>
+    <geom name="heel_l_c" class="contact" type="capsule" size="0.03" fromto="-0.03 -0.025 -0.0402 -0.03 0.025 -0.0402"/> <site name="heel_l_c0" pos="-0.03 -0.025 -0.0402" size="0.005" group="4"/> <site name="heel_l_c1" pos="-0.03 0.025 -0.0402" size="0.005" group="4"/>
+    <geom name="toe_l_c" class="contact" type="capsule" size="0.02" fromto="0.1936 -0.04 -0.0502 0.1936 0.04 -0.0502"/> <site name="toe_l_c0" pos="0.1936 -0.04 -0.0502" size="0.005" group="4"/> <site name="toe_l_c1" pos="0.1936 0.04 -0.0502" size="0.005" group="4"/>
     </body></body></body>
     <body name="thigh_r" pos="0 -0.09 -0.08">
     <joint name="hip_r" axis="0 1 0" range="-2.87979327 0.785398163" class="actuated"/>
     <inertial pos="0 0 -0.190953" mass="8.957" diaginertia="0.181738 0.181738 0.0219446"/>
-    <geom name="thigh_r_c" class="contact" type="capsule" size="0.07" fromto="0 0 -0.05 0 0 -0.361"/>
+    <geom name="thigh_r_c" class="contact" type="capsule" size="0.07" fromto="0 0 -0.05 0 0 -0.361"/> <site name="thigh_r_c0" pos="0 0 -0.05" size="0.005" group="4"/> <site name="thigh_r_c1" pos="0 0 -0.361" size="0.005" group="4"/>
     <body name="shank_r" pos="0 0 -0.441">
     <joint name="knee_r" axis="0 1 0" range="0 2.87979327" class="actuated"/>
     <inertial pos="0 0 -0.191732" mass="4.165" diaginertia="0.0744809 0.0744809 0.00629957"/>
-    <geom name="knee_r_c" class="contact" type="sphere" size="0.055" pos="0.03 0 0"/>
+    <geom name="knee_r_c" class="contact" type="sphere" size="0.055" pos="0.03 0 0"/> <site name="knee_r_c0" pos="0.03 0 0" size="0.005" group="4"/>
     <geom type="capsule" size="0.05" fromto="0 0 -0.05 0 0 -0.4428"/>
     <body name="foot_r" pos="0 0 -0.4428">
     <joint name="ankle_r" axis="0 1 0" range="-0.785398163 0.872664626" class="actuated"/>
     <inertial pos="0.0768 0 -0.04212" mass="1.29876" diaginertia="0.00207802 0.0219356 0.0219356"/>
     <geom type="capsule" size="0.035" fromto="-0.03 0 -0.035 0.1936 0 -0.045"/>
-    <geom name="heel_r_c" class="contact" type="capsule" size="0.03" fromto="-0.03 -0.025 -0.0402 -0.03 0.025 -0.0402"/>
-    <geom name="toe_r_c" class="contact" type="capsule" size="0.02" fromto="0.1936 -0.04 -0.0502 0.1936 0.04 -0.0502"/>
+    <geom name="heel_r_c" class="contact" type="capsule" size="0.03" fromto="-0.03 -0.025 -0.0402 -0.03 0.025 -0.0402"/> <site name="heel_r_c0" pos="-0.03 -0.025 -0.0402" size="0.005" group="4"/> <site name="heel_r_c1" pos="-0.03 0.025 -0.0402" size="0.005" group="4"/>
+    <geom name="toe_r_c" class="contact" type="capsule" size="0.02" fromto="0.1936 -0.04 -0.0502 0.1936 0.04 -0.0502"/> <site name="toe_r_c0" pos="0.1936 -0.04 -0.0502" size="0.005" group="4"/> <site name="toe_r_c1" pos="0.1936 0.04 -0.0502" size="0.005" group="4"/>
     </body></body></body>
     </body>
   </worldbody>
@@ -165,6 +165,26 @@
     <framelinvel name="pelvis_vel" objtype="body" objname="pelvis"/>
     <framexaxis name="pelvis_facing" objtype="xbody" objname="pelvis"/>
     <framezaxis name="pelvis_up" objtype="xbody" objname="pelvis"/>
+    <framepos name="pelvis_c0" objtype="site" objname="pelvis_c0"/>
+    <framepos name="torso_c0" objtype="site" objname="torso_c0"/>
+    <framepos name="torso_c1" objtype="site" objname="torso_c1"/>
+    <framepos name="head_c0" objtype="site" objname="head_c0"/>
+    <framepos name="hand_l_c0" objtype="site" objname="hand_l_c0"/>
+    <framepos name="hand_r_c0" objtype="site" objname="hand_r_c0"/>
+    <framepos name="thigh_l_c0" objtype="site" objname="thigh_l_c0"/>
+    <framepos name="thigh_l_c1" objtype="site" objname="thigh_l_c1"/>
+    <framepos name="knee_l_c0" objtype="site" objname="knee_l_c0"/>
+    <framepos name="heel_l_c0" objtype="site" objname="heel_l_c0"/>
+    <framepos name="heel_l_c1" objtype="site" objname="heel_l_c1"/>
+    <framepos name="toe_l_c0" objtype="site" objname="toe_l_c0"/>
+    <framepos name="toe_l_c1" objtype="site" objname="toe_l_c1"/>
+    <framepos name="thigh_r_c0" objtype="site" objname="thigh_r_c0"/>
+    <framepos name="thigh_r_c1" objtype="site" objname="thigh_r_c1"/>
+    <framepos name="knee_r_c0" objtype="site" objname="knee_r_c0"/>
+    <framepos name="heel_r_c0" objtype="site" objname="heel_r_c0"/>
+    <framepos name="heel_r_c1" objtype="site" objname="heel_r_c1"/>
+    <framepos name="toe_r_c0" objtype="site" objname="toe_r_c0"/>
+    <framepos name="toe_r_c1" objtype="site" objname="toe_r_c1"/>
   </sensor>
 </mujoco>
 <!-- 16 degrees of freedom -->
