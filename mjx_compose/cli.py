@@ -51,13 +51,20 @@ def cmd_sample(args) -> int:
     from mjx_compose import sample_job
     from mjx_compose.sampler import SamplerConfig
 
-    config = SamplerConfig(perturb_seconds=args.perturb_seconds, max_force=args.max_force,
+    if args.coordinator:
+        import jax
+
+        jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    config = SamplerConfig(perturb_seconds=args.perturb_seconds, min_force=args.min_force,
+                           max_force=args.max_force,
                            max_target_offset=args.max_offset, time_limit=args.time_limit,
                            settle_seconds=args.settle_seconds, chunk_size=args.chunk_size)
     s = sample_job.run(args.model, args.controller, args.n, args.seed, args.out, config,
                        overwrite=args.overwrite, progress=not args.no_progress,
                        chunk_timeout=args.chunk_timeout)
-    if s["already_complete"]:
+    if "process" in s:
+        text = f"process {s['process']}: done in {s['wall_s']:.1f} s (process 0 wrote {s['out']})"
+    elif s["already_complete"]:
         text = f"{s['out']}: already complete ({s['n']} samples); nothing to do"
     else:
         rate = f"{s['samples_per_s']:.1f} samples/s" if s["samples_per_s"] else "resumed"
@@ -79,6 +86,64 @@ def cmd_inspect(args) -> int:
             f"{meta['n']} samples: {meta['n_success']} success, {meta['n_failure']} failure, "
             f"{meta['n_diverged']} diverged; {x.shape[1]} features")
     _emit(args, info, text)
+    return 0
+
+
+def _gamma(value: str):
+    if value in ("scale", "auto"):
+        return value
+    try:
+        gamma = float(value)
+    except ValueError:
+        raise UserError(f"--gamma must be 'scale', 'auto' or a positive number, got {value!r}") from None
+    if not gamma > 0 or gamma == float("inf"):
+        raise UserError(f"--gamma must be positive, got {value!r}")
+    return gamma
+
+
+def _check_c(value: float) -> float:
+    if not value > 0 or value == float("inf"):
+        raise UserError(f"--C must be a positive number, got {value}")
+    return value
+
+
+def cmd_train(args) -> int:
+    from learning import train
+
+    if args.backend not in train.BACKENDS:
+        raise UserError(f"unknown backend {args.backend!r}; known: {', '.join(train.BACKENDS)}")
+    r = train.train(args.data, args.out, kernel=args.kernel, backend=args.backend,
+                    C=_check_c(args.C), gamma=_gamma(args.gamma),
+                    class_weight="balanced" if args.balanced else None,
+                    target_precision=args.target_precision, seed=args.seed)
+    v = r["validation"]
+    text = (f"{r['out']}: {r['backend']} {r['kernel']} SVM on {r['n_train']} samples in "
+            f"{r['train_seconds']:.2f} s, {r['n_support']} support vectors; threshold "
+            f"{v['threshold']:.3f} gives precision {v['precision']:.3f}, recall {v['recall']:.3f}"
+            f" (FPR {v['false_positive_rate']:.3f}, 95% upper {v['false_positive_rate_upper95']:.3f})"
+            f" on {v['n']} held-out samples")
+    _emit(args, r, text)
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from learning import train
+
+    kernels = [k.strip() for k in args.kernels.split(",") if k.strip()]
+    r = train.compare(args.data, kernels=kernels, test=args.test, C=_check_c(args.C),
+                      gamma=_gamma(args.gamma), target_precision=args.target_precision,
+                      seed=args.seed, class_weight="balanced" if args.balanced else None)
+    cols = ("observations", "kernel", "backend", "train_seconds", "accuracy", "balanced_accuracy",
+            "precision", "recall", "false_positive_rate", "n_support", "query_us")
+    heads = ("obs", "kernel", "backend", "train s", "acc", "bal acc", "prec", "recall", "FPR",
+             "SVs", "query us")
+    lines = [" ".join(f"{h:>9}" for h in heads)]
+    for row in r["rows"]:
+        lines.append(" ".join(f"{row[c]:>9.4g}" if isinstance(row[c], float) else f"{row[c]:>9}"
+                              for c in cols))
+    lines.append(f"test: {r['test']} ({r['n_test']} samples); threshold for precision "
+                 f">= {r['target_precision']} chosen on validation data")
+    _emit(args, r, "\n".join(lines))
     return 0
 
 
@@ -111,6 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n", type=int, required=True, help="number of samples")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="dataset folder")
+    p.add_argument("--min-force", type=float, default=d.min_force, help="N, push lower bound")
     p.add_argument("--max-force", type=float, default=d.max_force, help="N, push bound")
     p.add_argument("--max-offset", type=float, default=d.max_target_offset,
                    help="rad, joint target offset bound")
@@ -125,7 +191,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace a dataset with another config in --out")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--coordinator", help="HOST:PORT of process 0, to sample across hosts "
+                   "with jax.distributed (run the same command on every host)")
+    p.add_argument("--num-processes", type=int, help="with --coordinator: hosts in all")
+    p.add_argument("--process-id", type=int, help="with --coordinator: this host's rank")
     p.set_defaults(func=cmd_sample)
+
+    for name in ("train", "compare"):
+        p = sub.add_parser(name, help="fit and save a learned pre-condition" if name == "train"
+                           else "train both backends per kernel on one split and compare")
+        p.add_argument("--data", required=True, help="dataset folder")
+        if name == "train":
+            p.add_argument("--out", required=True, help="folder for the learned pre-condition")
+            p.add_argument("--kernel", default="rbf")
+            p.add_argument("--backend", default="jax", help="jax or sklearn")
+        else:
+            p.add_argument("--kernels", default="linear,poly,rbf")
+            p.add_argument("--test", help="score on this dataset instead of a held-out split")
+        p.add_argument("--C", type=float, default=1.0)
+        p.add_argument("--gamma", default="scale")
+        p.add_argument("--balanced", action="store_true", help="class_weight='balanced'")
+        p.add_argument("--target-precision", type=float, default=0.98)
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--json", action="store_true")
+        p.set_defaults(func=cmd_train if name == "train" else cmd_compare)
 
     p = sub.add_parser("inspect", help="check a dataset folder and summarize it")
     p.add_argument("--data", required=True)

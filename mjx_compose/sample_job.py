@@ -85,12 +85,19 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         "devices": [str(d) for d in jax.devices()],
         "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__},
     }
-    done = _prepare_folder(folder, meta, overwrite)
-    if done == n_shards and (folder / "meta.json").exists() and dataset.read_meta(folder)["complete"]:
+    writer = jax.process_index() == 0  # under jax.distributed only process 0 writes
+    done = _prepare_folder(folder, meta, overwrite) if writer else 0
+    if jax.process_count() > 1:  # every process must walk the same chunks
+        from jax.experimental import multihost_utils
+
+        done = int(multihost_utils.broadcast_one_to_all(np.int32(done)))
+    if (writer and done == n_shards and (folder / "meta.json").exists()
+            and dataset.read_meta(folder)["complete"]):
         summary = dict(_counts(folder, meta, n_shards), n=n, wall_s=0.0, samples_per_s=None,
                        resumed_shards=done, out=str(folder), already_complete=True)
         return summary
-    dataset.write_meta(folder, meta)
+    if writer:
+        dataset.write_meta(folder, meta)
 
     start = time.perf_counter()
     sampler = sampler_for(model, controller, config.chunk_size)
@@ -108,7 +115,8 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
                 raise ChunkTimeout(
                     f"chunk {i} (samples {lo}-{hi - 1}) did not finish within {chunk_timeout:.0f} s;"
                     f" shards 0-{i - 1} are valid; rerun the same command to resume") from None
-            dataset.write_shard(folder, i, batch)
+            if writer:
+                dataset.write_shard(folder, i, batch)
             sampled += hi - lo
             successes += int(np.sum(batch.outcome == SUCCESS))
             if bar is not None:
@@ -120,6 +128,9 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - start
+    if not writer:
+        return {"n": n, "process": jax.process_index(), "wall_s": round(wall, 2),
+                "already_complete": False, "out": str(folder)}
     meta.update(_counts(folder, meta, n_shards), complete=True, wall_s=round(wall, 2))
     dataset.write_meta(folder, meta)
     return {"n": n, "n_success": meta["n_success"], "n_failure": meta["n_failure"],

@@ -1,0 +1,169 @@
+"""The `train` and `compare` jobs: fit pre-condition classifiers on a dataset.
+
+Split (stratified, fixed seed): 60% train, 20% validation (the operating threshold is
+chosen there), 20% test (the reported numbers). `--test DIR` scores on another dataset
+instead, and then the whole first dataset minus validation is used for training.
+Features are standardized with the training split's mean and standard deviation.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from sklearn.model_selection import train_test_split
+from sklearn.svm import SVC
+
+from learning import metrics
+from learning.kernels import KERNELS
+from learning.precondition import LearnedPrecondition
+from learning.svm import KernelSVM
+from mjx_compose import dataset
+from mjx_compose.errors import UserError
+
+BACKENDS = ("jax", "sklearn")
+
+
+def _split(x, y, seed: int, with_test: bool):
+    if len(np.unique(y)) < 2:
+        raise UserError("the dataset holds a single class; a classifier needs successes and "
+                        "failures (widen the sampler's bounds)")
+    counts = np.bincount((y > 0).astype(int), minlength=2)
+    if counts.min() < 5:
+        raise UserError(f"too few samples of one class ({counts.min()}) to split for training")
+    if not with_test:
+        x_fit, x_val, y_fit, y_val = train_test_split(x, y, test_size=0.25, random_state=seed,
+                                                      stratify=y)
+        return (x_fit, y_fit), (x_val, y_val), None
+    x_rest, x_test, y_rest, y_test = train_test_split(x, y, test_size=0.2, random_state=seed,
+                                                      stratify=y)
+    x_fit, x_val, y_fit, y_val = train_test_split(x_rest, y_rest, test_size=0.25,
+                                                  random_state=seed, stratify=y_rest)
+    return (x_fit, y_fit), (x_val, y_val), (x_test, y_test)
+
+
+def _scaling(x):
+    mean = x.mean(axis=0)
+    scale = x.std(axis=0)
+    return mean.astype(np.float32), np.where(scale > 1e-8, scale, 1.0).astype(np.float32)
+
+
+def make_classifier(backend: str, kernel: str, C: float, gamma, class_weight, solver="auto"):
+    if kernel not in KERNELS:
+        raise UserError(f"unknown kernel {kernel!r}; known: {', '.join(KERNELS)}")
+    if backend == "jax":
+        return KernelSVM(kernel=kernel, C=C, gamma=gamma, class_weight=class_weight,
+                         solver=solver)
+    if backend == "sklearn":
+        return SVC(kernel=kernel, C=C, gamma=gamma, class_weight=class_weight)
+    raise UserError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+
+
+def _load(path):
+    x, y, meta = dataset.load(path)
+    if not np.all(np.isfinite(x)):
+        raise UserError(f"{path}: features contain NaN or infinite values")
+    return x, y, meta
+
+
+def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_weight=None,
+          target_precision=0.98, seed=0, solver="auto") -> dict:
+    x, y, meta = _load(data)
+    (x_fit, y_fit), (x_val, y_val), _ = _split(x, y, seed, with_test=False)
+    mean, scale = _scaling(x_fit)
+    clf = make_classifier(backend, kernel, C, gamma, class_weight, solver)
+    start = time.perf_counter()
+    clf.fit((x_fit - mean) / scale, y_fit)
+    seconds = time.perf_counter() - start
+    val_scores = clf.decision_function((x_val - mean) / scale)
+    threshold = metrics.choose_threshold(val_scores, y_val, target_precision)
+    at_threshold = metrics.report(val_scores, y_val, threshold)
+    info = {"backend": backend, "train_seconds": round(seconds, 3), "n_train": int(len(x_fit)),
+            "n_validation": int(len(x_val)), "target_precision": target_precision,
+            "validation": at_threshold, "dataset": str(data), "C": C, "gamma": str(gamma)}
+    pre = _as_precondition(clf, meta, mean, scale, threshold, info)
+    pre.save(out)
+    return {"out": str(out), "kernel": kernel, "backend": backend, **info,
+            "n_support": int(len(pre.support_vectors))}
+
+
+def _as_precondition(clf, meta, mean, scale, threshold, info) -> LearnedPrecondition:
+    from learning.kernels import KernelParams
+
+    if isinstance(clf, KernelSVM):
+        kernel = clf.kernel_params_
+    else:
+        kernel = KernelParams(clf.kernel, float(clf._gamma), int(clf.degree), float(clf.coef0))
+    # Both backends: decision = sum_i dual_coef_i K(sv_i, x) + intercept, positive for classes_[1] (+1).
+    return LearnedPrecondition(
+        model=meta["model"], model_sha256=meta["model_sha256"], controller=meta["controller"],
+        feature_names=meta["feature_names"], kernel=kernel,
+        support_vectors=np.asarray(clf.support_vectors_, np.float32),
+        dual_coef=np.asarray(clf.dual_coef_[0], np.float32), intercept=float(clf.intercept_[0]),
+        threshold=float(threshold), feature_mean=mean, feature_scale=scale, info=info)
+
+
+def _query_latency_us(pre: LearnedPrecondition, x: np.ndarray, repeats: int = 200) -> float:
+    fn = pre.margin_fn
+    one = np.asarray(x[0], np.float32)
+    fn(one).block_until_ready()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn(one).block_until_ready()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e6)
+
+
+def _sklearn_latency_us(clf, x: np.ndarray, repeats: int = 200) -> float:
+    one = x[:1]
+    clf.decision_function(one)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        clf.decision_function(one)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e6)
+
+
+def compare(data, kernels=("linear", "poly", "rbf"), backends=BACKENDS, test=None, C=1.0,
+            gamma="scale", class_weight=None, target_precision=0.98, seed=0) -> dict:
+    x, y, meta = _load(data)
+    if test is not None:
+        x_test, y_test, test_meta = _load(test)
+        if test_meta["feature_names"] != meta["feature_names"]:
+            raise UserError(f"{test}: features differ from {data}'s")
+        if test_meta["model_sha256"] != meta["model_sha256"] or test_meta["controller"] != meta["controller"]:
+            raise UserError(f"{test}: another model or controller than {data}")
+        (x_fit, y_fit), (x_val, y_val), _ = _split(x, y, seed, with_test=False)
+    else:
+        (x_fit, y_fit), (x_val, y_val), (x_test, y_test) = _split(x, y, seed, with_test=True)
+    mean, scale = _scaling(x_fit)
+    scaled = lambda a: (a - mean) / scale  # noqa: E731
+    rows = []
+    for kernel in kernels:
+        preds = {}
+        for backend in backends:
+            clf = make_classifier(backend, kernel, C, gamma, class_weight)
+            start = time.perf_counter()
+            clf.fit(scaled(x_fit), y_fit)
+            seconds = time.perf_counter() - start
+            threshold = metrics.choose_threshold(clf.decision_function(scaled(x_val)), y_val,
+                                                 target_precision)
+            scores = clf.decision_function(scaled(x_test))
+            pre = _as_precondition(clf, meta, mean, scale, threshold, {})
+            row = {"kernel": kernel, "backend": backend, "observations": int(len(x_fit)),
+                   "train_seconds": round(seconds, 4),
+                   "n_support": int(len(clf.support_vectors_)),
+                   "query_us": round(_query_latency_us(pre, x_test), 1),
+                   **{k: (round(v, 4) if isinstance(v, float) else v)
+                      for k, v in metrics.report(scores, y_test, threshold).items()},
+                   "accuracy_at_zero": round(metrics.report(scores, y_test, 0.0)["accuracy"], 4)}
+            if backend == "sklearn":
+                row["sklearn_query_us"] = round(_sklearn_latency_us(clf, scaled(x_test)), 1)
+            preds[backend] = scores > 0
+            rows.append(row)
+        if len(preds) == 2:
+            rows[-1]["agreement_with_jax"] = round(float(np.mean(preds["jax"] == preds["sklearn"])), 4)
+    return {"data": str(data), "test": str(test) if test else "held-out 20%",
+            "n_test": int(len(y_test)), "target_precision": target_precision, "rows": rows}
