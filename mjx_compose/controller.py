@@ -93,14 +93,20 @@ class PoseFSM:
     def __init__(self, poses: Sequence[np.ndarray], kp: Sequence, kd: Sequence,
                  durations: Sequence[float], blend: float | Sequence[float] = 0.2,
                  advance_when: Sequence[Callable | None] | None = None):
-        n = len(poses)
+        n = self.n = len(poses)
         self.poses = jnp.asarray(np.stack(poses), jnp.float32)
-        self.kp = jnp.asarray(np.broadcast_to(np.asarray(kp, np.float32).reshape(n, -1), self.poses.shape))
-        self.kd = jnp.asarray(np.broadcast_to(np.asarray(kd, np.float32).reshape(n, -1), self.poses.shape))
+        self.kp = self._per_phase(kp)
+        self.kd = self._per_phase(kd)
         self.durations = jnp.asarray(durations, jnp.float32)
         self.blend = jnp.broadcast_to(jnp.asarray(blend, jnp.float32), (n,))
         self.advance_when = list(advance_when or [None] * n)
-        self.n = n
+
+    def _per_phase(self, gains) -> jax.Array:
+        """Gains as (phases, joints) from a scalar, one value per phase, or a full table."""
+        g = np.asarray(gains, np.float32)
+        if g.ndim == 1 and len(g) == self.n:
+            g = g[:, None]
+        return jnp.asarray(np.broadcast_to(g, self.poses.shape))
 
     def init_memory(self, joint_angles) -> FSMMemory:
         return FSMMemory(jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32),

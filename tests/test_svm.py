@@ -127,3 +127,20 @@ def test_single_class_and_wrong_dimension_are_refused():
         clf.predict(np.c_[x_test, x_test])
     with pytest.raises(ValueError):
         clf.predict(np.full_like(x_test, np.nan))
+
+
+def test_gradient_tuning_matches_grid_search_accuracy():
+    from sklearn.model_selection import GridSearchCV
+
+    from learning import tune
+
+    x, y = make_moons(1200, noise=0.3, random_state=4)
+    x = x * np.array([5.0, 0.2])  # badly scaled, so the default gamma is poor
+    x_fit, x_rest, y_fit, y_rest = train_test_split(x, y, test_size=0.5, random_state=4)
+    x_val, x_test, y_val, y_test = train_test_split(x_rest, y_rest, test_size=0.5, random_state=4)
+    result = tune.tune(x_fit, y_fit, x_val, y_val)
+    assert result.losses[-1] < result.losses[0]
+    tuned = KernelSVM(C=result.C, gamma=result.gamma).fit(x_fit, y_fit).score(x_test, y_test)
+    grid = GridSearchCV(SVC(), {"C": [0.1, 1, 10, 100], "gamma": [0.01, 0.1, 1, 10]}, cv=3)
+    best = grid.fit(x_fit, y_fit).score(x_test, y_test)
+    assert tuned >= best - 0.03
