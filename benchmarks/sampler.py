@@ -101,7 +101,8 @@ class CPeer:
         state = physics.State(qpos, qvel, jnp.zeros(()))
         perturbing = step < params.perturb_steps
         at_start = step == params.perturb_steps
-        memory = jax.tree.map(lambda a, b: jnp.where(at_start, a, b), ctrl.init_memory(), memory)
+        fresh = ctrl.init_memory(physics.joint_angles(model, qpos))
+        memory = jax.tree.map(lambda a, b: jnp.where(at_start, a, b), fresh, memory)
         command, new_memory = ctrl.act(obs, state, memory, (step - params.perturb_steps) * model.dt)
         push = self.nominal_command._replace(target=self.nominal_command.target + offset)
         command = jax.tree.map(lambda a, b: jnp.where(perturbing, a, b), push, command)
@@ -126,7 +127,8 @@ class CPeer:
         state = np.tile(self.initial_state, (n, 1))
         sensordata = np.tile(self.initial_sensordata, (n, 1))
         prev_vel = np.zeros((n, 2, 3), np.float32)
-        memory = jax.vmap(lambda _: self.ctrl.init_memory())(jnp.arange(n))
+        angles = jnp.asarray(np.tile(self.initial_state[1:1 + nq][self.model.actuated_qpos], (n, 1)))
+        memory = jax.vmap(self.ctrl.init_memory)(angles)
         settled = np.zeros(n, np.int32)
         step = np.zeros(n, np.int32)
         outcome = np.full(n, RUNNING, np.int32)

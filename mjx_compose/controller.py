@@ -38,7 +38,8 @@ class Controller:
     def default_config():
         return None
 
-    def init_memory(self):
+    def init_memory(self, joint_angles=None):
+        """Memory at activation (FSM controllers start their blend from `joint_angles`)."""
         return jnp.zeros((), jnp.float32)
 
     def pre(self, sensors: Sensors, state: State) -> jax.Array:

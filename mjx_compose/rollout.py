@@ -61,10 +61,7 @@ def controller_step(model: Model, controller: Controller, data: mjx.Data, memory
 
 
 def initial_memory(controller: Controller, data: mjx.Data):
-    memory = controller.init_memory()
-    if callable(getattr(controller, "init_memory_from", None)):
-        memory = controller.init_memory_from(physics.joint_angles(controller.model, data.qpos))
-    return memory
+    return controller.init_memory(physics.joint_angles(controller.model, data.qpos))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 4))
