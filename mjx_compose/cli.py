@@ -168,6 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_run)
 
+    from mjx_compose.sample_job import DEFAULT_CHUNK_TIMEOUT
     from mjx_compose.sampler import SamplerConfig
     d = SamplerConfig()
     p = sub.add_parser("sample", help="batch-label a pre-condition dataset")
@@ -185,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="s of controller rollout before a sample counts as failed")
     p.add_argument("--settle-seconds", type=float, default=d.settle_seconds)
     p.add_argument("--chunk-size", type=int, default=d.chunk_size)
-    p.add_argument("--chunk-timeout", type=float, default=1800.0,
+    p.add_argument("--chunk-timeout", type=float, default=DEFAULT_CHUNK_TIMEOUT,
                    help="s; a chunk running longer ends the run with an error")
     p.add_argument("--overwrite", action="store_true",
                    help="replace a dataset with another config in --out")

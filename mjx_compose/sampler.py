@@ -187,22 +187,22 @@ class Sampler:
         command, _ = self.controller.act(obs, physics.state_of(data), memory, 0.0)
         return data, memory, command
 
-    def _lane_step(self, params: Params, nominal_command, lane: _Lanes, global_index):
-        """One control step of one lane. Returns the lane, whether its sample ended
-        (and how), and the start-state features when the perturbation just ended."""
+    def _lane_step(self, params: Params, nominal_command, lane: _Lanes):
+        """One control step of one lane. Returns the lane, its outcome (RUNNING until the
+        sample ends), its control steps, and the features of the state it started from
+        (meaningful where `at_start`: the perturbation has just ended)."""
         model, ctrl = self.model, self.controller
         active = lane.slot >= 0
         perturbing = lane.step < params.perturb_steps
         at_start = lane.step == params.perturb_steps
         data = lane.data
-        memory = jax.tree.map(lambda fresh, old: jnp.where(at_start, fresh, old),
-                              initial_memory(ctrl, data), lane.memory)
+        memory = select_tree(at_start, initial_memory(ctrl, data), lane.memory)
         obs = sensing.read(model, data)
         state = physics.state_of(data)
         t_active = (lane.step - params.perturb_steps) * model.dt
         command, new_memory = ctrl.act(obs, state, memory, t_active)
         push_command = nominal_command._replace(target=nominal_command.target + lane.offset)
-        command = jax.tree.map(lambda a, b: jnp.where(perturbing, a, b), push_command, command)
+        command = select_tree(perturbing, push_command, command)
         force = jnp.where(perturbing, lane.force, 0.0)
         new_data = physics.control_step(model, data, command, force)
 
@@ -215,7 +215,7 @@ class Sampler:
              control_steps >= params.max_steps],
             [DIVERGED, SUCCESS, FAILURE, FAILURE], RUNNING)
         outcome = jnp.where(active, outcome, RUNNING)
-        lane = lane._replace(data=new_data, memory=jnp_select_tree(perturbing, memory, new_memory),
+        lane = lane._replace(data=new_data, memory=select_tree(perturbing, memory, new_memory),
                              step=lane.step + 1, settled=settled)
         return lane, outcome, jnp.maximum(control_steps, 0), features(model, data, obs), at_start
 
@@ -232,10 +232,8 @@ class Sampler:
         reset = lambda fresh, old: jax.tree.map(  # noqa: E731
             lambda f, o: jnp.where(done.reshape((-1,) + (1,) * (o.ndim - 1)), f, o), fresh, old)
         lanes = len(done)
-        fresh_data = jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape), nominal_data)
-        fresh_memory = jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape),
-                                    nominal_memory)
-        return _Lanes(reset(fresh_data, lane.data), reset(fresh_memory, lane.memory), slot,
+        return _Lanes(reset(tile(nominal_data, lanes), lane.data),
+                      reset(tile(nominal_memory, lanes), lane.memory), slot,
                       jnp.where(done, 0, lane.step), jnp.where(done, 0, lane.settled),
                       reset(force, lane.force), reset(offset, lane.offset)), \
             next_slot + jnp.sum(done)
@@ -246,21 +244,19 @@ class Sampler:
         results = _Results(jnp.zeros((n, d), jnp.float32), jnp.full((n,), RUNNING, jnp.int32),
                            jnp.zeros((n,), jnp.int32), jnp.zeros((n, 3), jnp.float32))
         idle = _Lanes(
-            jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape), nominal_data),
-            jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + a.shape), nominal_memory),
+            tile(nominal_data, lanes), tile(nominal_memory, lanes),
             jnp.full((lanes,), -1, jnp.int32), jnp.zeros((lanes,), jnp.int32),
             jnp.zeros((lanes,), jnp.int32), jnp.zeros((lanes, 3), jnp.float32),
             jnp.zeros((lanes, self.model.nu), jnp.float32))
         nominal = (nominal_data, nominal_memory)
         lane, next_slot = self._refill(params, nominal, idle, jnp.ones((lanes,), bool),
                                        jnp.int32(0), index)
-        step = jax.vmap(functools.partial(self._lane_step, params, nominal_command),
-                        in_axes=(0, None))
+        step = jax.vmap(functools.partial(self._lane_step, params, nominal_command))
 
         def body(carry):
             lane, next_slot, results = carry
             slot = jnp.maximum(lane.slot, 0)
-            new_lane, outcome, steps, x, at_start = step(lane, index)
+            new_lane, outcome, steps, x, at_start = step(lane)
             done = (outcome != RUNNING) & (lane.slot >= 0)
             write = lambda cond, arr, val: arr.at[  # noqa: E731
                 jnp.where(cond, slot, n)].set(val, mode="drop")
@@ -306,8 +302,13 @@ class Sampler:
                      steps.astype(np.int32), force.astype(np.float32))
 
 
-def jnp_select_tree(pred, on_true, on_false):
+def select_tree(pred, on_true, on_false):
     return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
+
+
+def tile(tree, count: int):
+    """The pytree repeated `count` times along a new leading axis."""
+    return jax.tree.map(lambda a: jnp.broadcast_to(a, (count,) + a.shape), tree)
 
 
 def _gather(array) -> np.ndarray:
