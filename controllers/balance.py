@@ -32,7 +32,7 @@ import numpy as np
 
 from controllers import poses
 from mjx_compose.controller import Controller, horizontal, soft_min, upright_margin
-from mjx_compose.physics import Command, standing_qpos
+from mjx_compose.physics import Command
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,4 @@ class BalanceController(Controller):
         return Command(target, self._kp, self._kd, jnp.zeros_like(target)), memory
 
     def nominal_state(self, model=None):
-        m = model or self.model
-        qpos = standing_qpos(m, poses.standing_pose(m), pitch=poses.EQUILIBRIUM_LEAN)
-        return qpos, np.zeros(m.mj_model.nv)
+        return poses.standing_state(model or self.model)

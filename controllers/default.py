@@ -18,7 +18,7 @@ import numpy as np
 
 from controllers import poses
 from mjx_compose.controller import Controller
-from mjx_compose.physics import Command, standing_qpos
+from mjx_compose.physics import Command
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,4 @@ class DefaultController(Controller):
         return Command(target, kp, kd, jnp.zeros_like(target)), memory
 
     def nominal_state(self, model=None):
-        m = model or self.model
-        qpos = standing_qpos(m, poses.standing_pose(m), pitch=poses.EQUILIBRIUM_LEAN)
-        return qpos, np.zeros(m.mj_model.nv)
+        return poses.standing_state(model or self.model)

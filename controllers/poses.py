@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjx_compose.model import Model
+from mjx_compose.physics import standing_qpos
 
 EQUILIBRIUM_LEAN = 0.06  # rad: the paper's balance equilibrium ankle angle
 
@@ -18,6 +19,12 @@ STAND_KD = {"waist": 40, "neck": 12, "head": 4, "shoulder": 5, "elbow": 3, "wris
 def standing_pose(model: Model) -> np.ndarray:
     """Straight legs, ankles dorsiflexed by the equilibrium lean, arms hanging."""
     return model.pose({"ankle": -np.rad2deg(EQUILIBRIUM_LEAN), "elbow": 10, "shoulder": 5})
+
+
+def standing_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """At rest in the standing pose, leaning forward by the equilibrium angle, feet flat."""
+    qpos = standing_qpos(model, standing_pose(model), pitch=EQUILIBRIUM_LEAN)
+    return qpos, np.zeros(model.mj_model.nv)
 
 
 def scaled(gains: dict[str, float], factor: float, only=None) -> dict[str, float]:

@@ -42,6 +42,12 @@ def reference(tmp_path_factory):
     return out, json.loads(result.stdout)
 
 
+def wait_for_first_shard(proc, out, timeout=600):
+    deadline = time.time() + timeout
+    while not (out / "shard-00000.npz").exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+
+
 def digest(folder: pathlib.Path) -> dict:
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
 
@@ -79,9 +85,7 @@ def test_rerun_of_a_complete_dataset_changes_nothing(reference):
 def test_killed_run_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
     out = tmp_path / "resumed"
     proc = start_cli("sample", *SAMPLE_ARGS, "--out", str(out))
-    deadline = time.time() + 600
-    while not (out / "shard-00000.npz").exists() and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.02)
+    wait_for_first_shard(proc, out)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert dataset.read_meta(out)["complete"] is False or proc.returncode == 0
@@ -98,9 +102,7 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
 def test_ctrl_c_exits_130_and_keeps_whole_shards(tmp_path):
     out = tmp_path / "interrupted"
     proc = start_cli("sample", *SAMPLE_ARGS, "--out", str(out))
-    deadline = time.time() + 600
-    while not (out / "shard-00000.npz").exists() and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.02)
+    wait_for_first_shard(proc, out)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
