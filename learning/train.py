@@ -128,6 +128,8 @@ def _sklearn_latency_us(clf, x: np.ndarray, repeats: int = 200) -> float:
 
 def compare(data, kernels=("linear", "poly", "rbf"), backends=BACKENDS, test=None, C=1.0,
             gamma="scale", class_weight=None, target_precision=0.98, seed=0) -> dict:
+    for kernel in kernels:
+        make_classifier(backends[0], kernel, C, gamma, class_weight)  # bad names: fail first
     x, y, meta = _load(data)
     if test is not None:
         x_test, y_test, test_meta = _load(test)

@@ -21,8 +21,11 @@ def host_device_count() -> int:
 
 
 def configure_environment() -> None:
-    # XLA's C++ logs warn about CPU feature flags on every cache hit; Python errors still raise.
-    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+    # XLA's C++ logs warn about CPU feature flags on every cache hit; Python errors still
+    # raise. JAX sets this variable to "1" when it is imported first, and child processes
+    # inherit that, so "1" is overridden too; MJX_COMPOSE_XLA_LOGS=1 keeps XLA's logs.
+    if not os.environ.get("MJX_COMPOSE_XLA_LOGS") and os.environ.get("TF_CPP_MIN_LOG_LEVEL") in (None, "1"):
+        os.environ["TF_CPP_MIN_LOG_LEVEL"] = "3"
     flags = os.environ.get("XLA_FLAGS", "")
     if DEVICE_FLAG not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} {DEVICE_FLAG}={host_device_count()}".strip()

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import functools
 
+import mjx_compose  # first: sets up JAX's devices and logging before JAX starts
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import mjx_compose
 from controllers import make_controller
 from mjx_compose.rollout import Push, simulate
 
