@@ -1,0 +1,1 @@
+"""Rerun views of runs and datasets (the supervisor issue fills this package)."""
