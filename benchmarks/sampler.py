@@ -19,7 +19,6 @@ Writes benchmarks/results/sampler.json and prints a table.
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import os
 import pathlib

@@ -79,7 +79,7 @@ class KernelSVM(ClassifierMixin, BaseEstimator):
                     raise ValueError(f"class_weight names unknown class {label!r}")
                 weights[y_signed == (1 if matches[0] == 1 else -1)] = w
         elif self.class_weight is not None:
-            raise ValueError(f"class_weight must be None, 'balanced' or a dict")
+            raise ValueError("class_weight must be None, 'balanced' or a dict")
         return self.C * weights
 
     def fit(self, X, y, sample_weight=None):

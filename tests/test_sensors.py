@@ -6,7 +6,6 @@ import jax
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 import mjx_compose
 from controllers import make_controller
