@@ -15,7 +15,7 @@ from sklearn.model_selection import train_test_split
 from sklearn.svm import SVC
 
 from learning import metrics
-from learning.kernels import KERNELS
+from learning.kernels import KERNELS, KernelParams
 from learning.precondition import LearnedPrecondition
 from learning.svm import KernelSVM
 from mjx_compose import dataset
@@ -88,8 +88,6 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
 
 
 def _as_precondition(clf, meta, mean, scale, threshold, info) -> LearnedPrecondition:
-    from learning.kernels import KernelParams
-
     if isinstance(clf, KernelSVM):
         kernel = clf.kernel_params_
     else:

@@ -56,9 +56,13 @@ def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:
     return done
 
 
-def _counts(folder: pathlib.Path, meta: dict, shards: int) -> dict:
-    outcome = np.concatenate([dataset.read_shard(folder, i, len(meta["feature_names"])).outcome
-                              for i in range(shards)]) if shards else np.zeros(0)
+def _read_outcomes(folder: pathlib.Path, meta: dict, shards: int) -> list[np.ndarray]:
+    return [dataset.read_shard(folder, i, len(meta["feature_names"])).outcome
+            for i in range(shards)]
+
+
+def _counts(outcomes: list[np.ndarray]) -> dict:
+    outcome = np.concatenate(outcomes) if outcomes else np.zeros(0)
     return {"n_success": int(np.sum(outcome == SUCCESS)),
             "n_failure": int(np.sum((outcome != SUCCESS) & (outcome != DIVERGED))),
             "n_diverged": int(np.sum(outcome == DIVERGED))}
@@ -93,7 +97,8 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         done = int(multihost_utils.broadcast_one_to_all(np.int32(done)))
     if (writer and done == n_shards and (folder / "meta.json").exists()
             and dataset.read_meta(folder)["complete"]):
-        summary = dict(_counts(folder, meta, n_shards), n=n, wall_s=0.0, samples_per_s=None,
+        summary = dict(_counts(_read_outcomes(folder, meta, n_shards)), n=n, wall_s=0.0,
+                       samples_per_s=None,
                        resumed_shards=done, out=str(folder), already_complete=True)
         return summary
     if writer:
@@ -103,7 +108,8 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     sampler = sampler_for(model, controller, config.chunk_size)
     bar = _progress_bar(n, done * config.chunk_size, progress)
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
-    successes = _counts(folder, meta, done)["n_success"]
+    outcomes = _read_outcomes(folder, meta, done) if writer else []
+    successes = _counts(outcomes)["n_success"]
     sampled = 0
     try:
         for i in range(done, n_shards):
@@ -118,6 +124,7 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
             if writer:
                 dataset.write_shard(folder, i, batch)
             sampled += hi - lo
+            outcomes.append(batch.outcome)
             successes += int(np.sum(batch.outcome == SUCCESS))
             if bar is not None:
                 bar.set_description("sampling")
@@ -131,7 +138,7 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     if not writer:
         return {"n": n, "process": jax.process_index(), "wall_s": round(wall, 2),
                 "already_complete": False, "out": str(folder)}
-    meta.update(_counts(folder, meta, n_shards), complete=True, wall_s=round(wall, 2))
+    meta.update(_counts(outcomes), complete=True, wall_s=round(wall, 2))
     dataset.write_meta(folder, meta)
     return {"n": n, "n_success": meta["n_success"], "n_failure": meta["n_failure"],
             "n_diverged": meta["n_diverged"], "wall_s": round(wall, 2),
