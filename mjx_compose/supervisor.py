@@ -1,0 +1,365 @@
+"""The supervisor of PAPER.md section V: controllers bid for one figure every step.
+
+Each step (`Supervisor.step`):
+  1. a bid starts when a user command arrived, the active controller reported success
+     (post-conditions hold) or failure (expected performance broke), or only the default
+     controller is active;
+  2. every controller whose pre-condition margin is positive is eligible; voluntary
+     controllers are eligible only while the user has asked for them;
+  3. the highest priority wins (a requested controller gets `command_boost` on top),
+     `default` when nobody is eligible; a new winner starts from fresh memory;
+  4. the loop guard: a controller that fails within `guard_seconds` of winning may not
+     bid again for `guard_cooldown` seconds.
+
+The controllers are the same objects the batched sampler runs. One jitted `tick` reads
+the sensors, evaluates every controller's pre-condition (manual, or learned by the SVM),
+and runs the active controller's `act`, `post` and `expected` through `lax.switch`, so a
+step costs one compiled call. Physics is MuJoCo C (`mj_step`), driven by the same PD
+servos and joint-limit springs as the MJX sampler (`physics.pd_torque`,
+`physics.limit_spring_torque`); both backends read identical sensors (`sensors.read`).
+
+Every step is recorded (`Record`): each controller's margin, priority and eligibility,
+the winner, and the figure's state; events (commands, transitions, guard) go to a log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from typing import Callable, NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_compose import physics, sensors as sensing
+from mjx_compose.controller import Controller
+from mjx_compose.errors import UserError
+from mjx_compose.model import Model
+
+MarginFn = Callable  # (sensors, state) -> margin (> 0: pre-conditions hold)
+
+
+@dataclasses.dataclass(frozen=True)
+class SupervisorConfig:
+    command_boost: float = 100.0  # priority added to a controller the user asked for
+    command_timeout: float = 3.0  # s a request waits for its controller's pre-conditions
+    guard_seconds: float = 0.05  # failing this soon after winning trips the loop guard
+    guard_cooldown: float = 0.5  # s the guarded controller sits out
+    domain_limit: float = 6.0  # learned margins count only within this many std of the data
+
+
+def default_config() -> SupervisorConfig:
+    return SupervisorConfig()
+
+
+class UserCommand(NamedTuple):
+    time: float
+    controller: str
+
+
+def parse_command(text: str) -> UserCommand:
+    """'2.0:sit' -> UserCommand(2.0, 'sit')."""
+    match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*:\s*([A-Za-z_][\w-]*)\s*", text)
+    if not match:
+        raise UserError(f"malformed command {text!r}; expected TIME:CONTROLLER, e.g. 2.0:sit")
+    return UserCommand(float(match.group(1)), match.group(2))
+
+
+class MjState(NamedTuple):
+    """The MjData fields the sensors read, as arrays (the jitted tick's input)."""
+
+    sensordata: np.ndarray
+    qfrc_constraint: np.ndarray
+    qacc: np.ndarray
+    xfrc_applied: np.ndarray
+
+
+class TickOut(NamedTuple):
+    """One tick's results, unpacked on the host from a single transferred vector."""
+
+    margins: np.ndarray  # (n,) every controller's pre-condition margin
+    ok: bool  # the active controller's expected performance holds
+    done: bool  # the active controller's post-conditions hold
+    ctrl: np.ndarray  # PD torques
+    qfrc: np.ndarray  # joint-limit spring torques
+    com_pos: np.ndarray
+    com_margin: float
+    support: np.ndarray  # (8, 3)
+    support_valid: np.ndarray  # (8,)
+    contacts: np.ndarray  # (11,)
+
+
+def _pack(margins, ok, done, ctrl, qfrc, obs: sensing.Sensors) -> jax.Array:
+    parts = [margins, ok, done, ctrl, qfrc, obs.com_pos, obs.com_margin,
+             obs.support_vertices, obs.support_valid, jnp.stack(list(obs.contacts))]
+    return jnp.concatenate([jnp.ravel(jnp.asarray(p, jnp.float32)) for p in parts])
+
+
+def _unpack(flat: np.ndarray, n: int, nu: int, nv: int) -> TickOut:
+    sizes = [n, 1, 1, nu, nv, 3, 1, 24, 8, len(sensing.Contacts._fields)]
+    parts = np.split(flat, np.cumsum(sizes)[:-1])
+    return TickOut(parts[0], bool(parts[1][0]), bool(parts[2][0]), parts[3], parts[4],
+                   parts[5], float(parts[6][0]), parts[7].reshape(8, 3), parts[8] > 0.5,
+                   parts[9] > 0.5)
+
+
+class Event(NamedTuple):
+    time: float
+    kind: str  # "command", "transition", "guard", "request-expired", "diverged"
+    text: str
+
+
+@dataclasses.dataclass
+class Record:
+    """What happened each step (leading axis: step)."""
+
+    names: list
+    priorities: np.ndarray  # (n,)
+    time: list = dataclasses.field(default_factory=list)
+    margin: list = dataclasses.field(default_factory=list)  # (n,) per step
+    eligible: list = dataclasses.field(default_factory=list)  # (n,) per step
+    bid: list = dataclasses.field(default_factory=list)  # a bid ran this step
+    active: list = dataclasses.field(default_factory=list)  # winner's index
+    qpos: list = dataclasses.field(default_factory=list)
+    com_pos: list = dataclasses.field(default_factory=list)
+    com_margin: list = dataclasses.field(default_factory=list)
+    support: list = dataclasses.field(default_factory=list)  # (8, 3) ground points
+    support_valid: list = dataclasses.field(default_factory=list)
+    contacts: list = dataclasses.field(default_factory=list)  # (11,) flags
+    events: list = dataclasses.field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        keys = ("time", "margin", "eligible", "bid", "active", "qpos", "com_pos", "com_margin",
+                "support", "support_valid", "contacts")
+        return {k: np.asarray(getattr(self, k)) for k in keys}
+
+    def chain(self) -> list[dict]:
+        """The sequence of active controllers: name, start and end time."""
+        active, time = np.asarray(self.active), np.asarray(self.time)
+        if len(active) == 0:
+            return []
+        starts = np.flatnonzero(np.r_[True, active[1:] != active[:-1]])
+        ends = np.r_[starts[1:], len(active)]
+        return [{"controller": self.names[active[s]], "start": round(float(time[s]), 3),
+                 "end": round(float(time[e - 1]), 3)} for s, e in zip(starts, ends)]
+
+
+def manual_margin(controller: Controller) -> MarginFn:
+    return controller.pre
+
+
+def learned_margin(model: Model, learned, domain_limit: float) -> MarginFn:
+    """A learned pre-condition as a margin of (sensors, state): the SVM's decision value
+    minus its operating threshold, and -1 outside the region the training data covered
+    (an RBF machine far from every sample says nothing about the controller)."""
+    from mjx_compose.sampler import features
+
+    raw = learned.raw_margin_fn()
+    mean = jnp.asarray(learned.feature_mean, jnp.float32)
+    scale = jnp.asarray(learned.feature_scale, jnp.float32)
+
+    def margin(obs, state):
+        x = features(model, state, obs)
+        inside = jnp.all(jnp.abs((x - mean) / scale) < domain_limit)
+        return jnp.where(inside, raw(x), -1.0)
+
+    return margin
+
+
+def _replace_at(items: tuple, i: int, value) -> tuple:
+    return items[:i] + (value,) + items[i + 1:]
+
+
+class Supervisor:
+    """Drives one figure (MuJoCo C physics) with a set of bidding controllers.
+
+    `preconditions` maps a controller name to a learned pre-condition (from
+    `learning.precondition.load`); the others use their manual `pre`.
+    """
+
+    def __init__(self, model: Model, controllers: Sequence[Controller],
+                 preconditions: dict | None = None, config: SupervisorConfig | None = None):
+        self.model, self.config = model, config or default_config()
+        self.controllers = list(controllers)
+        self.names = [c.name for c in self.controllers]
+        if "default" not in self.names:
+            raise UserError("a supervisor needs a 'default' controller")
+        if len(set(self.names)) != len(self.names):
+            raise UserError(f"controller names repeat: {self.names}")
+        preconditions = dict(preconditions or {})
+        unknown = sorted(set(preconditions) - set(self.names))
+        if unknown:
+            raise UserError(f"learned pre-conditions for controllers not in this run: {unknown}")
+        self.learned = sorted(preconditions)
+        self.margin_fns = [
+            learned_margin(model, preconditions[c.name], self.config.domain_limit)
+            if c.name in preconditions else manual_margin(c) for c in self.controllers]
+        self.default_index = self.names.index("default")
+        self.priorities = np.array([c.priority for c in self.controllers], np.float64)
+        self.voluntary = np.array([c.voluntary for c in self.controllers])
+        self._tick = jax.jit(self._tick_impl)
+
+    # -- the compiled part -------------------------------------------------------------
+
+    def _tick_impl(self, mj_state: MjState, qpos, qvel, time, active, reset, memories,
+                   t_active):
+        model = self.model
+        obs = sensing.read(model, mj_state)
+        state = physics.State(qpos, qvel, time)
+        margins = jnp.stack([jnp.asarray(f(obs, state), jnp.float32) for f in self.margin_fns])
+        angles = physics.joint_angles(model, qpos)
+
+        def branch(i):
+            ctrl = self.controllers[i]
+
+            def run(memories):
+                fresh = ctrl.init_memory(angles)
+                memory = jax.tree.map(lambda a, b: jnp.where(reset, a, b), fresh, memories[i])
+                command, memory = ctrl.act(obs, state, memory, t_active)
+                ok = jnp.asarray(ctrl.expected(obs, state, memory))
+                done = jnp.asarray(ctrl.post(obs, state))
+                return command, ok, done, _replace_at(memories, i, memory)
+
+            return run
+
+        command, ok, done, memories = jax.lax.switch(
+            active, [branch(i) for i in range(len(self.controllers))], memories)
+        tau = physics.pd_torque(model, qpos, qvel, command)
+        springs = physics.limit_spring_torque(model, qpos, qvel)
+        qfrc = jnp.zeros_like(qvel).at[model.actuated_dofs].set(springs)
+        return _pack(margins, ok, done, tau, qfrc, obs), memories
+
+    # -- running -----------------------------------------------------------------------
+
+    def reset(self, qpos, qvel, commands: Sequence[UserCommand] = ()) -> None:
+        """Places the figure at (qpos, qvel), with `default` active, and queues commands."""
+        for command in commands:
+            if command.controller not in self.names:
+                raise UserError(f"command {command.time}:{command.controller}: unknown "
+                                f"controller; this run has {', '.join(sorted(self.names))}")
+        mj = self.model.mj_model
+        self.data = mujoco.MjData(mj)
+        self.data.qpos[:], self.data.qvel[:] = qpos, qvel
+        mujoco.mj_forward(mj, self.data)
+        angles = np.asarray(qpos)[self.model.actuated_qpos]
+        self.memories = tuple(c.init_memory(jnp.asarray(angles, jnp.float32))
+                              for c in self.controllers)
+        self.active = self.default_index
+        self.activated_at = 0.0
+        self.barred_until = np.zeros(len(self.names))
+        self.pending = sorted(commands)
+        self.request: int | None = None
+        self.request_time = 0.0
+        self.force = np.zeros(3)
+        self.diverged = False
+        self.record = Record(self.names, self.priorities)
+
+    def _call(self, active: int, reset: bool) -> TickOut:
+        d = self.data
+        mj_state = MjState(d.sensordata, d.qfrc_constraint, d.qacc, d.xfrc_applied)
+        flat, memories = self._tick(mj_state, d.qpos, d.qvel, np.float32(d.time),
+                                    np.int32(active), np.bool_(reset), self.memories,
+                                    np.float32(d.time - self.activated_at))
+        mj = self.model.mj_model
+        return _unpack(np.asarray(flat), len(self.names), mj.nu, mj.nv), memories
+
+    def eligibility(self, margins: np.ndarray, time: float, exclude: int | None) -> np.ndarray:
+        eligible = (margins > 0) & (self.barred_until <= time)
+        requested = np.zeros(len(self.names), bool)
+        if self.request is not None:
+            requested[self.request] = True
+        eligible &= ~self.voluntary | requested
+        if exclude is not None:
+            eligible[exclude] = False
+        return eligible
+
+    def choose(self, eligible: np.ndarray) -> int:
+        """The winner of a bid: highest (boosted) priority among the eligible, else default."""
+        if not eligible.any():
+            return self.default_index
+        score = np.where(eligible, self.priorities, -np.inf)
+        if self.request is not None:
+            score[self.request] += self.config.command_boost
+        return int(np.argmax(score))
+
+    def _log(self, kind: str, text: str) -> None:
+        self.record.events.append(Event(round(float(self.data.time), 4), kind, text))
+
+    def _take_commands(self, time: float) -> bool:
+        arrived = False
+        while self.pending and self.pending[0].time <= time + 1e-9:
+            command = self.pending.pop(0)
+            self.request, self.request_time = self.names.index(command.controller), time
+            self._log("command", f"user asks for {command.controller}")
+            arrived = True
+        if self.request is not None and time - self.request_time > self.config.command_timeout:
+            self._log("request-expired", f"{self.names[self.request]} never became eligible")
+            self.request = None
+        return arrived
+
+    def step(self) -> None:
+        """One supervisor step: bid if needed, act, advance the physics by dt."""
+        d, time = self.data, float(self.data.time)
+        force_bid = self._take_commands(time)
+        out, memories = self._call(self.active, False)
+        margins = out.margins
+        failed, done = not out.ok, out.done
+        bid = force_bid or failed or done or self.active == self.default_index
+        eligible = self.eligibility(margins, time, self.active if failed else None)
+        if bid:
+            if failed and time - self.activated_at <= self.config.guard_seconds:
+                self.barred_until[self.active] = time + self.config.guard_cooldown
+                self._log("guard", f"{self.names[self.active]} failed right after winning; "
+                          f"barred for {self.config.guard_cooldown:.2f} s")
+                eligible[self.active] = False
+            winner = self.choose(eligible)
+            if winner != self.active:
+                reason = ("command" if force_bid else "failure" if failed
+                          else "success" if done else "bid")
+                self._log("transition", f"{self.names[self.active]} -> {self.names[winner]} "
+                          f"({reason})")
+                if self.request is not None and self.active == self.request:
+                    self.request = None
+                self.active, self.activated_at = winner, time
+                out, memories = self._call(winner, True)
+            elif (done or failed) and self.request == self.active:
+                self.request = None
+        self.memories = memories
+        d.ctrl[:] = out.ctrl
+        d.qfrc_applied[:] = out.qfrc
+        d.xfrc_applied[:] = 0.0
+        d.xfrc_applied[self.model.pelvis_body, :3] = self.force
+        self._record(out, margins, eligible, bid)
+        mujoco.mj_step(self.model.mj_model, d)
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.abs(d.qvel) < 1e4)) \
+                or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            self.diverged = True
+            self._log("diverged", "the simulation diverged (NaN or exploding state)")
+
+    def _record(self, out: TickOut, margins, eligible, bid) -> None:
+        r = self.record
+        r.time.append(float(self.data.time))
+        r.margin.append(margins)
+        r.eligible.append(eligible)
+        r.bid.append(bid)
+        r.active.append(self.active)
+        r.qpos.append(self.data.qpos.copy())
+        r.com_pos.append(out.com_pos)
+        r.com_margin.append(out.com_margin)
+        r.support.append(out.support)
+        r.support_valid.append(out.support_valid)
+        r.contacts.append(out.contacts)
+
+    def run(self, seconds: float, push=None, progress=None) -> Record:
+        """Steps for `seconds`. `push(time) -> force (3,)` gives the pelvis force per step."""
+        steps = int(round(seconds / self.model.dt))
+        for _ in range(steps):
+            self.force = np.zeros(3) if push is None else np.asarray(push(self.data.time))
+            self.step()
+            if progress is not None:
+                progress.update(1)
+            if self.diverged:
+                break
+        return self.record
