@@ -29,3 +29,111 @@ def standing_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
 
 def scaled(gains: dict[str, float], factor: float, only=None) -> dict[str, float]:
     return {k: v * factor if only is None or k in only else v for k, v in gains.items()}
+
+
+def crouch_pose(model: Model) -> np.ndarray:
+    """Squatting on flat feet, trunk forward, arms reaching ahead for balance."""
+    return model.pose({"hip": -115, "knee": 130, "ankle": -30, "waist": 25, "shoulder": 60,
+                       "elbow": 20})
+
+
+def flat_feet_qpos(model: Model, angles: np.ndarray, ankle_search_deg=(-45.0, 10.0)) -> np.ndarray:
+    """Generalized positions with both feet flat on the floor and the COM over their centre:
+    the ankle angle (both sides) is searched, the pelvis pitch keeps the feet level."""
+    import mujoco
+
+    mj, data = model.mj_model, mujoco.MjData(model.mj_model)
+    ankles = model.flexion_indices("ankle")
+    hip, knee = model.flexion_indices("hip")[0], model.flexion_indices("knee")[0]
+
+    def place(ankle):
+        a = np.array(angles, np.float64)
+        a[ankles] = ankle
+        qpos = standing_qpos(model, a, pitch=-(a[hip] + a[knee] + ankle))
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(mj, data)
+        mujoco.mj_comPos(mj, data)
+        feet = data.geom_xpos[model.support_geoms, 0].mean()
+        return qpos, abs(data.subtree_com[model.pelvis_body, 0] - feet - 0.03)
+
+    grid = np.deg2rad(np.arange(*ankle_search_deg, 0.25))
+    best = min(grid, key=lambda a: place(a)[1])
+    return place(best)[0]
+
+
+def crouch_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    return flat_feet_qpos(model, crouch_pose(model)), np.zeros(model.mj_model.nv)
+
+
+def placed_qpos(model: Model, angles: np.ndarray, pitch: float, clearance: float = 0.002):
+    """The figure pitched by `pitch` (rad; +pi/2 lies face down, -pi/2 face up) with its
+    lowest contact geom `clearance` m above the floor."""
+    import mujoco
+
+    mj, data = model.mj_model, mujoco.MjData(model.mj_model)
+    qpos = mj.qpos0.copy()
+    qpos[model.actuated_qpos] = angles
+    qpos[2] = pitch
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(mj, data)
+    mujoco.mj_collision(mj, data)
+    geoms = [mj.pair_geom2[i] if mj.pair_geom1[i] == 0 else mj.pair_geom1[i]
+             for i in range(mj.npair)]
+    lowest = min(_geom_bottom(mj, data, g) for g in geoms)
+    qpos[1] += clearance - lowest
+    return qpos
+
+
+def _geom_bottom(mj, data, g) -> float:
+    import mujoco
+
+    radius = mj.geom_size[g, 0]
+    if mj.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        axis = data.geom_xmat[g].reshape(3, 3)[:, 2]
+        half = mj.geom_size[g, 1]
+        return data.geom_xpos[g, 2] - abs(axis[2]) * half - radius
+    return data.geom_xpos[g, 2] - radius
+
+
+def settled_state(model: Model, qpos: np.ndarray, angles: np.ndarray, kp: float = 150.0,
+                  kd: float = 15.0, seconds: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
+    """Lets the figure come to rest from `qpos` (MuJoCo C) with PD servos holding `angles`:
+    a physically consistent resting state (on the ground, at rest) to start controllers from."""
+    import mujoco
+
+    mj, data = model.mj_model, mujoco.MjData(model.mj_model)
+    data.qpos[:] = qpos
+    limit = model.torque_limit
+    for _ in range(int(round(seconds / model.dt))):
+        q, qd = data.qpos[model.actuated_qpos], data.qvel[model.actuated_dofs]
+        data.ctrl[:] = np.clip(kp * (angles - q) - kd * qd, -limit, limit)
+        mujoco.mj_step(mj, data)
+    return data.qpos.copy(), np.zeros(mj.nv)
+
+
+def prone_pose(model: Model) -> np.ndarray:
+    """Face down, hands near the shoulders, legs straight."""
+    return model.pose({"shoulder": 40, "elbow": 100, "ankle": 40})
+
+
+def supine_pose(model: Model) -> np.ndarray:
+    """Face up, arms by the sides, legs straight."""
+    return model.pose({"shoulder": 10, "elbow": 10, "ankle": 30})
+
+
+def kneel_pose(model: Model) -> np.ndarray:
+    """On hands and knees: thighs and arms near vertical, insteps on the floor."""
+    return model.pose({"hip": -80, "knee": 95, "ankle": 45, "shoulder": 75, "elbow": 20,
+                       "neck": -20})
+
+
+def lying_state(model: Model, face_down: bool) -> tuple[np.ndarray, np.ndarray]:
+    angles = prone_pose(model) if face_down else supine_pose(model)
+    qpos = placed_qpos(model, angles, np.pi / 2 if face_down else -np.pi / 2)
+    return settled_state(model, qpos, angles)
+
+
+def kneel_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    angles = kneel_pose(model)
+    return settled_state(model, placed_qpos(model, angles, np.deg2rad(70)), angles,
+                         kp=400.0, kd=30.0)

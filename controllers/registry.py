@@ -5,12 +5,17 @@ from __future__ import annotations
 import functools
 
 from controllers.balance import BalanceController
+from controllers.crouch_to_stand import CrouchToStand
 from controllers.default import DefaultController
+from controllers.kneel_to_crouch import KneelToCrouch
+from controllers.prone_to_kneel import ProneToKneel
 from mjx_compose.errors import unknown_name
 from mjx_compose.model import MODEL_NAMES, Model, load_model
 
 REGISTRY: dict[str, dict[str, type]] = {
-    "planar": {"default": DefaultController, "balance": BalanceController},
+    "planar": {"default": DefaultController, "balance": BalanceController,
+               "crouch-to-stand": CrouchToStand, "prone-to-kneel": ProneToKneel,
+               "kneel-to-crouch": KneelToCrouch},
     "skeleton": {"default": DefaultController, "balance": BalanceController},
 }
 

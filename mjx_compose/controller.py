@@ -77,10 +77,52 @@ def horizontal(v: jax.Array) -> jax.Array:
     return jnp.linalg.norm(v[:2])
 
 
+def support_centre(sensors: Sensors) -> jax.Array:
+    """Horizontal centre of the touching heel/toe points (the COM's own projection when
+    no foot touches)."""
+    valid = sensors.support_valid
+    total = jnp.sum(jnp.where(valid[:, None], sensors.support_vertices[:, :2], 0.0), 0)
+    centre = total / jnp.maximum(jnp.sum(valid), 1)
+    return jnp.where(jnp.any(valid), centre, sensors.com_pos[:2])
+
+
+def both_feet_down(sensors: Sensors) -> jax.Array:
+    return sensors.contacts.foot_l & sensors.contacts.foot_r
+
+
+def sign_margin(flag, scale: float = 1.0) -> jax.Array:
+    """A boolean condition as a margin: +scale when it holds, -scale when not."""
+    return jnp.where(flag, scale, -scale).astype(jnp.float32)
+
+
+class PoseController(Controller):
+    """A controller that plays a `PoseFSM` (`self.fsm`, built by the subclass), with an
+    optional per-step `adjust` of the command (feedback on top of the poses)."""
+
+    fsm: "PoseFSM"
+
+    def init_memory(self, joint_angles=None):
+        if joint_angles is None:
+            joint_angles = jnp.zeros(self.model.nu, jnp.float32)
+        return self.fsm.init_memory(joint_angles)
+
+    def act(self, sensors, state, memory, t):
+        from mjx_compose.physics import joint_angles
+
+        angles = joint_angles(self.model, state.qpos)
+        command, memory = self.fsm.step(sensors, state, memory, angles, self.model.dt)
+        return self.adjust(command, sensors, state, memory), memory
+
+    def adjust(self, command: Command, sensors, state, memory) -> Command:
+        return command
+
+
+
 class FSMMemory(NamedTuple):
     phase: jax.Array  # int32, index of the current pose
     phase_time: jax.Array  # seconds spent in the current phase
     start_pose: jax.Array  # joint angles when the current phase began
+    elapsed: jax.Array  # seconds since the FSM started
 
 
 class PoseFSM:
@@ -111,7 +153,7 @@ class PoseFSM:
 
     def init_memory(self, joint_angles) -> FSMMemory:
         return FSMMemory(jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32),
-                         jnp.asarray(joint_angles, jnp.float32))
+                         jnp.asarray(joint_angles, jnp.float32), jnp.zeros((), jnp.float32))
 
     def step(self, sensors, state, memory: FSMMemory, joint_angles, dt: float):
         """Returns the command for this step and the advanced memory."""
@@ -126,7 +168,7 @@ class PoseFSM:
         alpha = jnp.clip(phase_time / jnp.maximum(self.blend[phase], 1e-6), 0.0, 1.0)
         target = start + alpha * (self.poses[phase] - start)
         command = Command(target, self.kp[phase], self.kd[phase], jnp.zeros_like(target))
-        return command, FSMMemory(phase, phase_time, start)
+        return command, FSMMemory(phase, phase_time, start, memory.elapsed + dt)
 
     def finished(self, memory: FSMMemory) -> jax.Array:
         return (memory.phase == self.n - 1) & (memory.phase_time >= self.durations[-1])

@@ -233,8 +233,10 @@ class Supervisor:
 
     # -- running -----------------------------------------------------------------------
 
-    def reset(self, qpos, qvel, commands: Sequence[UserCommand] = ()) -> None:
-        """Places the figure at (qpos, qvel), with `default` active, and queues commands."""
+    def reset(self, qpos, qvel, commands: Sequence[UserCommand] = (),
+              only: str | None = None) -> None:
+        """Places the figure at (qpos, qvel), with `default` active, and queues commands.
+        `only`: that controller stays active throughout and no bids run (to test one)."""
         for command in commands:
             if command.controller not in self.names:
                 raise UserError(f"command {command.time}:{command.controller}: unknown "
@@ -246,7 +248,8 @@ class Supervisor:
         angles = np.asarray(qpos)[self.model.actuated_qpos]
         self.memories = tuple(c.init_memory(jnp.asarray(angles, jnp.float32))
                               for c in self.controllers)
-        self.active = self.default_index
+        self.only = None if only is None else self.names.index(only)
+        self.active = self.default_index if only is None else self.only
         self.activated_at = 0.0
         self.barred_until = np.zeros(len(self.names))
         self.pending = sorted(commands)
@@ -306,7 +309,8 @@ class Supervisor:
         out, memories = self._call(self.active, False)
         margins = out.margins
         failed, done = not out.ok, out.done
-        bid = force_bid or failed or done or self.active == self.default_index
+        bid = (force_bid or failed or done or self.active == self.default_index) \
+            and self.only is None
         eligible = self.eligibility(margins, time, self.active if failed else None)
         if bid:
             if failed and time - self.activated_at <= self.config.guard_seconds:

@@ -1,0 +1,90 @@
+"""`crouch-to-stand`: rise from a squat on flat feet to the balanced standing pose.
+
+The joints blend from the squat to the standing pose while the ankles keep the centre
+of mass over the feet (the balance controller's ankle feedback, active throughout), so
+the figure neither sits back nor tips over its toes as it rises.
+
+Pre-conditions: both feet flat on the ground, COM ground projection inside the support
+  interval, pelvis between `min_height` and `max_height` (crouched), pelvis within
+  `max_tilt_deg` of vertical, COM speed under `max_speed`.
+Post-conditions: standing: pelvis above `stand_height`, upright within 15 deg, both feet
+  down, COM inside the support by 1 cm and slower than 0.15 m/s (balance takes over).
+Expected performance: a foot stays down, the COM stays within 5 cm of the support
+  interval, and the figure is up within `time_limit` seconds.
+Nominal state: the squat of `poses.crouch_pose`, feet flat, COM over the feet, at rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+
+from controllers import poses
+from mjx_compose.controller import (PoseController, PoseFSM, both_feet_down, horizontal,
+                                    sign_margin, soft_min, support_centre, upright_margin)
+
+
+@dataclass(frozen=True)
+class CrouchToStandConfig:
+    min_height: float = 0.3  # m, pelvis
+    max_height: float = 0.85
+    max_tilt_deg: float = 60.0
+    max_speed: float = 0.5
+    stand_height: float = 0.98
+    rise_seconds: float = 1.4
+    time_limit: float = 4.0
+    ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
+    ankle_velocity_gain: float = 0.3
+    com_ahead: float = 0.03  # m: where over the feet the COM is held
+
+
+def default_config() -> CrouchToStandConfig:
+    return CrouchToStandConfig()
+
+
+class CrouchToStand(PoseController):
+    name = "crouch-to-stand"
+    priority = 4.0
+
+    @staticmethod
+    def default_config():
+        return default_config()
+
+    def __init__(self, model, config=None):
+        super().__init__(model, config)
+        c = self.config
+        kp = model.per_joint(poses.scaled(poses.STAND_KP, 1.0))
+        kd = model.per_joint(poses.STAND_KD)
+        crouch, stand = poses.crouch_pose(model), poses.standing_pose(model)
+        self.fsm = PoseFSM([crouch, stand, stand], kp, kd, [0.15, c.rise_seconds, 10.0],
+                           blend=[0.15, c.rise_seconds, 0.01])
+        self._ankles = jnp.asarray(model.flexion_indices("ankle"))
+
+    def pre(self, sensors, state):
+        c = self.config
+        h = sensors.pelvis_pos[2]
+        return soft_min(sign_margin(both_feet_down(sensors)),
+                        sensors.com_margin / 0.03,
+                        (h - c.min_height) / 0.1, (c.max_height - h) / 0.1,
+                        upright_margin(sensors, c.max_tilt_deg),
+                        (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed)
+
+    def post(self, sensors, state):
+        return (both_feet_down(sensors) & (sensors.pelvis_pos[2] > self.config.stand_height)
+                & (upright_margin(sensors, 15.0) > 0) & (sensors.com_margin > 0.01)
+                & (horizontal(sensors.com_vel) < 0.15))
+
+    def expected(self, sensors, state, memory):
+        return ((sensors.contacts.foot_l | sensors.contacts.foot_r) & (sensors.com_margin > -0.05)
+                & (memory.elapsed < self.config.time_limit))
+
+    def adjust(self, command, sensors, state, memory):
+        c = self.config
+        error = sensors.com_pos[0] - support_centre(sensors)[0] - c.com_ahead
+        offset = jnp.clip(c.ankle_com_gain * error + c.ankle_velocity_gain * sensors.com_vel[0],
+                          -0.3, 0.3)
+        return command._replace(target=command.target.at[self._ankles].add(offset))
+
+    def nominal_state(self, model=None):
+        return poses.crouch_state(model or self.model)

@@ -1,0 +1,84 @@
+"""`prone-to-kneel`: from lying face down, push up onto hands and knees.
+
+Phases: hands come under the shoulders with bent elbows; the arms push the chest up;
+hips and knees flex to draw the knees under the pelvis; then the kneeling pose is held.
+
+Pre-conditions: lying face down (pelvis facing within `max_face_angle_deg` of straight
+  down), pelvis lower than `max_height`, nearly at rest (COM speed under `max_speed`).
+Post-conditions (`kneeling`): a knee and a hand on the ground, pelvis between 0.4 and
+  0.7 m, pelvis pitched forward between 45 and 85 degrees, COM slower than 0.1 m/s.
+Expected performance: the pelvis does not roll onto its back (facing stays downward of
+  horizontal) and the kneel is reached within `time_limit` seconds.
+Nominal state: lying prone at rest, hands near the shoulders (`poses.lying_state`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from controllers import poses
+from mjx_compose.controller import PoseController, PoseFSM, horizontal, soft_min
+
+
+@dataclass(frozen=True)
+class ProneToKneelConfig:
+    max_face_angle_deg: float = 35.0
+    max_height: float = 0.35  # m, pelvis
+    max_speed: float = 0.3
+    time_limit: float = 4.0
+
+
+def default_config() -> ProneToKneelConfig:
+    return ProneToKneelConfig()
+
+
+def kneeling(sensors) -> jnp.ndarray:
+    """On hands and knees, slow: the kneel that kneel-to-crouch starts from."""
+    c = sensors.contacts
+    pitch_ok = (sensors.up[0] > np.sin(np.deg2rad(45))) & (sensors.up[2] > np.cos(np.deg2rad(85)))
+    h = sensors.pelvis_pos[2]
+    return ((c.knee_l | c.knee_r) & (c.hand_l | c.hand_r) & pitch_ok & (h > 0.4) & (h < 0.7)
+            & (jnp.linalg.norm(sensors.com_vel) < 0.1))
+
+
+class ProneToKneel(PoseController):
+    name = "prone-to-kneel"
+    priority = 3.0
+
+    @staticmethod
+    def default_config():
+        return default_config()
+
+    def __init__(self, model, config=None):
+        super().__init__(model, config)
+        # Found by a random search over these angles (MuJoCo C, from several prone starts).
+        hands = model.pose({"shoulder": 56, "elbow": 64, "ankle": 40})
+        push = model.pose({"shoulder": 104, "elbow": 0, "waist": 39, "ankle": 40})
+        knees = model.pose({"shoulder": 23, "elbow": 79, "waist": 48, "hip": -111, "knee": 96,
+                            "ankle": 45})
+        kneel = poses.kneel_pose(model)
+        kp = model.per_joint({"waist": 300, "neck": 100, "head": 40, "shoulder": 120,
+                              "elbow": 90, "hip": 300, "knee": 250, "ankle": 60})
+        kd = model.per_joint({"waist": 30, "neck": 8, "head": 3, "shoulder": 10, "elbow": 8,
+                              "hip": 25, "knee": 20, "ankle": 5})
+        self.fsm = PoseFSM([hands, push, knees, kneel], kp, kd, [0.4, 0.6, 0.8, 10.0],
+                           blend=[0.3, 0.5, 0.6, 0.3])
+
+    def pre(self, sensors, state):
+        c = self.config
+        cos_face = np.cos(np.deg2rad(c.max_face_angle_deg))
+        return soft_min((-sensors.facing[2] - cos_face) / (1 - cos_face),
+                        (c.max_height - sensors.pelvis_pos[2]) / 0.1,
+                        (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed)
+
+    def post(self, sensors, state):
+        return kneeling(sensors)
+
+    def expected(self, sensors, state, memory):
+        return (sensors.facing[2] < 0.2) & (memory.elapsed < self.config.time_limit)
+
+    def nominal_state(self, model=None):
+        return poses.lying_state(model or self.model, face_down=True)
