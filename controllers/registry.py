@@ -7,6 +7,7 @@ import functools
 from controllers.balance import BalanceController
 from controllers.crouch_to_stand import CrouchToStand
 from controllers.default import DefaultController
+from controllers.fall import Fall
 from controllers.kneel_to_crouch import KneelToCrouch
 from controllers.prone_to_kneel import ProneToKneel
 from mjx_compose.errors import unknown_name
@@ -15,7 +16,7 @@ from mjx_compose.model import MODEL_NAMES, Model, load_model
 REGISTRY: dict[str, dict[str, type]] = {
     "planar": {"default": DefaultController, "balance": BalanceController,
                "crouch-to-stand": CrouchToStand, "prone-to-kneel": ProneToKneel,
-               "kneel-to-crouch": KneelToCrouch},
+               "kneel-to-crouch": KneelToCrouch, "fall": Fall},
     "skeleton": {"default": DefaultController, "balance": BalanceController},
 }
 

@@ -33,7 +33,12 @@ def cmd_models(args) -> int:
 
 
 def cmd_run(args) -> int:
+    if args.scenario:
+        return _run_scenario(args)
     from mjx_compose import single
+    args.seconds = 4.0 if args.seconds is None else args.seconds
+    args.push_force = 0.0 if args.push_force is None else args.push_force
+    args.push_direction = 0.0 if args.push_direction is None else args.push_direction
     result = single.run_controller(args.model, args.controller, args.seconds,
                                    args.push_force, args.push_direction, args.push_start,
                                    args.push_duration)
@@ -44,6 +49,19 @@ def cmd_run(args) -> int:
             f", post-conditions {'hold' if result['post'] else 'do not hold'} at the end"
             f" ({result['wall_s']:.1f} s wall)")
     _emit(args, result, text)
+    return 0
+
+
+def _run_scenario(args) -> int:
+    from mjx_compose import scenarios
+    from mjx_compose.supervisor import parse_command
+
+    commands = [parse_command(c) for c in args.command or []]
+    result, _ = scenarios.run_scenario(
+        args.model, args.scenario, args.seed, 10.0 if args.seconds is None else args.seconds,
+        commands, args.preconditions, args.push_force, args.push_direction, args.push_band,
+        args.rrd, progress=not args.json)
+    _emit(args, result, scenarios.describe(result))
     return 0
 
 
@@ -156,12 +174,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_models)
 
-    p = sub.add_parser("run", help="run one controller on one figure, optionally pushed")
+    p = sub.add_parser("run", help="run a scenario under the supervisor (--scenario), or one "
+                       "controller on one figure (--controller)")
     p.add_argument("--model", default="planar")
-    p.add_argument("--controller", default="balance")
-    p.add_argument("--seconds", type=float, default=4.0)
-    p.add_argument("--push-force", type=float, default=0.0, help="N, on the pelvis")
-    p.add_argument("--push-direction", type=float, default=0.0,
+    p.add_argument("--scenario", help="push-recovery, getup-prone or getup-supine")
+    p.add_argument("--controller", default="balance", help="without --scenario: run only this")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed (the random push)")
+    p.add_argument("--seconds", type=float, help="simulated seconds (10 for a scenario, else 4)")
+    p.add_argument("--command", action="append", metavar="TIME:CONTROLLER",
+                   help="a user command, e.g. 2.0:crouch (repeatable)")
+    p.add_argument("--preconditions", default="manual",
+                   help="'manual', or a folder of learned pre-conditions (one per sub-folder)")
+    p.add_argument("--rrd", help="save a Rerun recording of the run here")
+    p.add_argument("--push-band", help="push-recovery: draw the push from small, medium or large")
+    p.add_argument("--push-force", type=float, help="N, on the pelvis (scenario: random)")
+    p.add_argument("--push-direction", type=float,
                    help="degrees in the ground plane, 0 = forward (+x), 90 = left")
     p.add_argument("--push-start", type=float, default=0.5)
     p.add_argument("--push-duration", type=float, default=0.2)

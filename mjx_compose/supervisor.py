@@ -25,6 +25,7 @@ the winner, and the figure's state; events (commands, transitions, guard) go to 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import re
 from typing import Callable, NamedTuple, Sequence
 
@@ -97,12 +98,17 @@ def _pack(margins, ok, done, ctrl, qfrc, obs: sensing.Sensors) -> jax.Array:
     return jnp.concatenate([jnp.ravel(jnp.asarray(p, jnp.float32)) for p in parts])
 
 
-def _unpack(flat: np.ndarray, n: int, nu: int, nv: int) -> TickOut:
+@functools.cache
+def _slices(n: int, nu: int, nv: int) -> list[slice]:
     sizes = [n, 1, 1, nu, nv, 3, 1, 24, 8, len(sensing.Contacts._fields)]
-    parts = np.split(flat, np.cumsum(sizes)[:-1])
-    return TickOut(parts[0], bool(parts[1][0]), bool(parts[2][0]), parts[3], parts[4],
-                   parts[5], float(parts[6][0]), parts[7].reshape(8, 3), parts[8] > 0.5,
-                   parts[9] > 0.5)
+    ends = np.cumsum(sizes)
+    return [slice(int(e - s), int(e)) for s, e in zip(sizes, ends)]
+
+
+def _unpack(flat: np.ndarray, n: int, nu: int, nv: int) -> TickOut:
+    p = [flat[s] for s in _slices(n, nu, nv)]
+    return TickOut(p[0], bool(p[1][0]), bool(p[2][0]), p[3], p[4], p[5], float(p[6][0]),
+                   p[7].reshape(8, 3), p[8] > 0.5, p[9] > 0.5)
 
 
 class Event(NamedTuple):

@@ -1,0 +1,117 @@
+"""`fall`: the protective arm reaction of PAPER.md section III, for either direction.
+
+When balance is lost the fall direction is read once (where the COM is heading relative
+to the feet) and kept: falling forward, the arms extend toward the ground ahead, the head
+comes up and hips and knees bend to lower the body, so the hands absorb the impact;
+falling backward, the figure sits down (hips and knees flex, chin tucked) with the arms
+reaching back, so the pelvis and hands land first and the head is spared.
+
+Pre-conditions: not balanced (COM ground projection `min_outside` m outside the support,
+  or the pelvis tilted past `min_tilt_deg`), pelvis higher than `min_height` (still
+  falling), vertical COM speed under `max_fall_speed`, hips and hands not on the ground.
+Post-conditions: down and stopped: hands, knees, pelvis or torso on the ground and the COM
+  slower than `rest_speed`, or the head touches the ground.
+Expected performance: the fall keeps its direction (the trunk does not pitch back past
+  vertical against it) and ground contact comes within `contact_time` seconds.
+Nominal state: standing at the equilibrium lean, tipping forward at 0.6 m/s (a push).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from controllers import poses
+from mjx_compose.controller import Controller, soft_min, support_centre
+from mjx_compose.physics import Command
+
+
+@dataclass(frozen=True)
+class FallConfig:
+    min_outside: float = 0.03  # m
+    min_tilt_deg: float = 25.0
+    min_height: float = 0.6  # m, pelvis
+    max_fall_speed: float = 2.5  # m/s
+    rest_speed: float = 0.3
+    contact_time: float = 3.0
+    nominal_speed: float = 0.6
+
+
+def default_config() -> FallConfig:
+    return FallConfig()
+
+
+class FallMemory(NamedTuple):
+    direction: jax.Array  # +1 forward, -1 backward, 0 not yet read
+    elapsed: jax.Array
+
+
+class Fall(Controller):
+    name = "fall"
+    priority = 2.0
+
+    @staticmethod
+    def default_config():
+        return default_config()
+
+    def __init__(self, model, config=None):
+        super().__init__(model, config)
+        forward = model.pose({"shoulder": 100, "elbow": 15, "waist": 10, "neck": -25,
+                              "hip": -75, "knee": 95, "ankle": 30})
+        backward = model.pose({"shoulder": -60, "elbow": 10, "waist": 40, "neck": 50,
+                               "hip": -80, "knee": 80})
+        self._poses = jnp.asarray(np.stack([backward, forward]), jnp.float32)
+        self._kp = jnp.asarray(model.per_joint({"waist": 200, "neck": 100, "head": 40,
+                                                "shoulder": 120, "elbow": 70, "hip": 200,
+                                                "knee": 150, "ankle": 60}))
+        self._kd = jnp.asarray(model.per_joint({"waist": 20, "neck": 8, "head": 3,
+                                                "shoulder": 8, "elbow": 6, "hip": 20,
+                                                "knee": 15, "ankle": 5}))
+
+    def init_memory(self, joint_angles=None):
+        return FallMemory(jnp.zeros((), jnp.float32), jnp.zeros((), jnp.float32))
+
+    def _heading(self, sensors) -> jax.Array:
+        ahead = sensors.com_pos[0] - support_centre(sensors)[0] + 0.3 * sensors.com_vel[0]
+        return jnp.where(ahead >= 0.0, 1.0, -1.0)
+
+    def pre(self, sensors, state):
+        c, contacts = self.config, sensors.contacts
+        tilt = jnp.arccos(jnp.clip(sensors.up[2], -1.0, 1.0))
+        unbalanced = jnp.maximum((-sensors.com_margin - c.min_outside) / 0.05,
+                                 (tilt - np.deg2rad(c.min_tilt_deg)) / 0.2)
+        down = contacts.pelvis | contacts.hand_l | contacts.hand_r
+        return soft_min(unbalanced, (sensors.pelvis_pos[2] - c.min_height) / 0.1,
+                        (c.max_fall_speed + sensors.com_vel[2]) / c.max_fall_speed,
+                        jnp.where(down, -1.0, 1.0))
+
+    def act(self, sensors, state, memory, t):
+        direction = jnp.where(memory.direction == 0.0, self._heading(sensors), memory.direction)
+        target = jnp.where(direction > 0, self._poses[1], self._poses[0])
+        command = Command(target, self._kp, self._kd, jnp.zeros_like(target))
+        return command, FallMemory(direction, memory.elapsed + self.model.dt)
+
+    def _landed(self, sensors):
+        c = sensors.contacts
+        return c.hand_l | c.hand_r | c.knee_l | c.knee_r | c.pelvis | c.torso | c.head
+
+    def post(self, sensors, state):
+        return (self._landed(sensors) & (jnp.linalg.norm(sensors.com_vel) < self.config.rest_speed)
+                ) | sensors.contacts.head
+
+    def expected(self, sensors, state, memory):
+        # The trunk's forward lean (pelvis up vector's x) must not reverse the fall.
+        keeps_direction = memory.direction * sensors.up[0] > -0.1
+        in_time = self._landed(sensors) | (memory.elapsed < self.config.contact_time)
+        return (keeps_direction | (memory.direction == 0.0)) & in_time
+
+    def nominal_state(self, model=None):
+        model = model or self.model
+        qpos, qvel = poses.standing_state(model)
+        qvel = qvel.copy()
+        qvel[0] = self.config.nominal_speed  # root x velocity
+        return qpos, qvel

@@ -1,0 +1,175 @@
+"""Scenarios for the supervisor: `mjx-compose run --scenario NAME`.
+
+  push-recovery  standing and balanced; at 0.5 s a 0.2 s push on the pelvis of random
+                 magnitude (`PUSH_BANDS`, all bands by default) and direction (forward or
+                 backward on the planar robot, any horizontal direction on the skeleton),
+                 or the given force and direction;
+  getup-prone    lying face down at rest;
+  getup-supine   lying face up at rest.
+Every scenario runs the model's whole registered repertoire under the supervisor and
+reports the chain of active controllers and whether the figure ended upright and balanced.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import time
+from typing import Sequence
+
+import numpy as np
+
+from mjx_compose.errors import UserError, unknown_name
+from mjx_compose.model import Model, load_model
+from mjx_compose.supervisor import Record, Supervisor, UserCommand
+
+SCENARIOS = ("push-recovery", "getup-prone", "getup-supine")
+PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
+PUSH_START, PUSH_DURATION = 0.5, 0.2
+
+
+def random_push(model: Model, seed: int, band: str | None = None) -> tuple[float, float]:
+    """(force N, direction degrees) for a push-recovery run; reproducible from `seed`."""
+    lo, hi = PUSH_BANDS[band] if band else (PUSH_BANDS["small"][0], PUSH_BANDS["large"][1])
+    rng = np.random.default_rng(seed)
+    force = float(rng.uniform(lo, hi))
+    direction = float(rng.choice([0.0, 180.0]) if model.planar else rng.uniform(0.0, 360.0))
+    return force, direction
+
+
+def start_state(model: Model, scenario: str) -> tuple[np.ndarray, np.ndarray]:
+    from controllers import poses
+
+    if scenario == "push-recovery":
+        return poses.standing_state(model)
+    if not model.planar:
+        raise UserError(f"scenario {scenario!r} needs the planar robot's get-up repertoire; "
+                        "the skeleton has balance and default only")
+    return poses.lying_state(model, face_down=scenario == "getup-prone")
+
+
+def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
+    """Learned pre-conditions from `folder`: one saved pre-condition per sub-folder (or the
+    folder itself), matched to controllers by the controller name they were trained for."""
+    from learning.precondition import load
+
+    folder = pathlib.Path(folder)
+    if not folder.is_dir():
+        raise UserError(f"--preconditions {folder}: not a folder (or use 'manual')")
+    candidates = [folder] if (folder / "precondition.json").exists() else sorted(
+        p for p in folder.iterdir() if (p / "precondition.json").exists())
+    if not candidates:
+        raise UserError(f"--preconditions {folder}: no learned pre-conditions inside")
+    learned = {}
+    for path in candidates:
+        pre = load(path, model=model.name)
+        if pre.controller not in names:
+            raise UserError(f"{path}: learned for controller {pre.controller!r}, which this "
+                            f"model's repertoire does not have")
+        learned[pre.controller] = pre
+    return learned
+
+
+def ended_balanced(record: Record) -> bool:
+    """Upright, both feet down, and the balance controller active with its pre-conditions
+    holding over the last 0.5 s."""
+    a = record.arrays()
+    if "balance" not in record.names or len(a["time"]) == 0:
+        return False
+    b = record.names.index("balance")
+    tail = a["time"] >= a["time"][-1] - 0.5
+    return bool(np.all(a["active"][tail] == b) and np.all(a["margin"][tail, b] > 0))
+
+
+def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float = 10.0,
+                 commands: Sequence[UserCommand] = (), preconditions=None,
+                 push_force: float | None = None, push_direction: float | None = None,
+                 push_band: str | None = None, rrd=None, progress: bool = False) -> dict:
+    from controllers import make_controller
+    from controllers.registry import controller_names
+
+    model = load_model(model_name)
+    if scenario not in SCENARIOS:
+        raise unknown_name("scenario", scenario, SCENARIOS)
+    if push_band is not None and push_band not in PUSH_BANDS:
+        raise unknown_name("push band", push_band, PUSH_BANDS)
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise UserError(f"--seconds must be a positive number, got {seconds}")
+    names = controller_names(model_name)
+    learned = {} if preconditions in (None, "manual") else load_preconditions(
+        model, preconditions, names)
+    supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned)
+    qpos, qvel = start_state(model, scenario)
+    supervisor.reset(qpos, qvel, commands)
+    push, force, direction = None, 0.0, 0.0
+    if scenario == "push-recovery":
+        force, direction = random_push(model, seed, push_band)
+        force = force if push_force is None else push_force
+        direction = direction if push_direction is None else push_direction
+        if not (math.isfinite(force) and force >= 0):
+            raise UserError(f"--push-force must be a non-negative number, got {force}")
+        push = _push_fn(model, force, direction)
+    bar = _progress(progress, seconds, model)
+    start = time.perf_counter()
+    record = supervisor.run(seconds, push, bar)
+    wall = time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    simulated = float(record.time[-1] + model.dt) if record.time else 0.0
+    result = {
+        "model": model_name, "scenario": scenario, "seed": seed,
+        "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
+        "preconditions": {n: "learned" if n in learned else "manual" for n in names},
+        "chain": record.chain(),
+        "events": [e._asdict() for e in record.events],
+        "ended_balanced": ended_balanced(record),
+        "diverged": supervisor.diverged,
+        "simulated_s": round(simulated, 3), "wall_s": round(wall, 3),
+        "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,
+    }
+    if rrd is not None:
+        from viz.run_view import log_run
+
+        result["rrd"] = str(log_run(record, model, rrd, title=f"{model_name}-{scenario}-{seed}"))
+    return result, record
+
+
+def _push_fn(model: Model, force: float, direction: float):
+    from mjx_compose.single import push_vector
+
+    vector = push_vector(model, force, direction).astype(np.float64)
+    zero = np.zeros(3)
+    return lambda t: vector if PUSH_START <= t < PUSH_START + PUSH_DURATION else zero
+
+
+def _progress(enabled: bool, seconds: float, model: Model):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=int(round(seconds / model.dt)), unit="step", desc="simulating",
+                leave=False)
+
+
+def describe(result: dict) -> str:
+    lines = [f"{result['model']} / {result['scenario']} (seed {result['seed']})"]
+    if result["scenario"] == "push-recovery":
+        lines[0] += (f": push {result['push_force_n']:.0f} N toward "
+                     f"{result['push_direction_deg']:.0f} deg for {PUSH_DURATION:.1f} s "
+                     f"at {PUSH_START:.1f} s")
+    manual = [n for n, kind in result["preconditions"].items() if kind == "manual"]
+    learned = [n for n, kind in result["preconditions"].items() if kind == "learned"]
+    if learned:
+        lines.append(f"learned pre-conditions: {', '.join(learned)}; manual (no learned "
+                     f"one given): {', '.join(manual)}")
+    for link in result["chain"]:
+        lines.append(f"  {link['start']:6.2f} - {link['end']:6.2f} s  {link['controller']}")
+    verdict = "ended upright and balanced" if result["ended_balanced"] else \
+        "did NOT end balanced"
+    if result["diverged"]:
+        verdict += " (simulation diverged)"
+    lines.append(f"{verdict}; {result['simulated_s']:.1f} s simulated in {result['wall_s']:.1f} s "
+                 f"(real-time factor {result['real_time_factor']})")
+    if "rrd" in result:
+        lines.append(f"recording: {result['rrd']}  (open it with: rerun {result['rrd']})")
+    return "\n".join(lines)
