@@ -9,8 +9,8 @@ Pre-conditions: both feet flat on the ground, COM ground projection inside the s
   `max_tilt_deg` of vertical, COM speed under `max_speed`.
 Post-conditions: standing: pelvis above `stand_height`, upright within 15 deg, both feet
   down, COM inside the support by 1 cm and slower than 0.15 m/s (balance takes over).
-Expected performance: a foot stays down, the COM stays within 5 cm of the support
-  interval, and the figure is up within `time_limit` seconds.
+Expected performance: a foot stays down, the COM stays within 5 cm of the feet (heel to
+  toe, touching or not), and the figure is up within `time_limit` seconds.
 Nominal state: the squat of `poses.crouch_pose`, feet flat, COM over the feet, at rest.
 """
 
@@ -76,7 +76,11 @@ class CrouchToStand(PoseController):
                 & (horizontal(sensors.com_vel) < 0.15))
 
     def expected(self, sensors, state, memory):
-        return ((sensors.contacts.foot_l | sensors.contacts.foot_r) & (sensors.com_margin > -0.05)
+        # Against the whole feet, not only the touching points: a toe lifting for a moment
+        # as the figure rocks is not a failure.
+        xs = sensors.support_vertices[:, 0]
+        over_feet = jnp.minimum(sensors.com_pos[0] - xs.min(), xs.max() - sensors.com_pos[0])
+        return ((sensors.contacts.foot_l | sensors.contacts.foot_r) & (over_feet > -0.05)
                 & (memory.elapsed < self.config.time_limit))
 
     def adjust(self, command, sensors, state, memory):

@@ -88,7 +88,7 @@ def _geom_bottom(mj, data, g) -> float:
     import mujoco
 
     radius = mj.geom_size[g, 0]
-    if mj.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+    if int(mj.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
         axis = data.geom_xmat[g].reshape(3, 3)[:, 2]
         half = mj.geom_size[g, 1]
         return data.geom_xpos[g, 2] - abs(axis[2]) * half - radius

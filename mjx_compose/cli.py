@@ -151,17 +151,20 @@ def cmd_compare(args) -> int:
     r = train.compare(args.data, kernels=kernels, test=args.test, C=_check_c(args.C),
                       gamma=_gamma(args.gamma), target_precision=args.target_precision,
                       seed=args.seed, class_weight="balanced" if args.balanced else None)
-    cols = ("observations", "kernel", "backend", "train_seconds", "accuracy", "balanced_accuracy",
-            "precision", "recall", "false_positive_rate", "n_support", "query_us")
-    heads = ("obs", "kernel", "backend", "train s", "acc", "bal acc", "prec", "recall", "FPR",
-             "SVs", "query us")
-    lines = [" ".join(f"{h:>9}" for h in heads)]
-    for row in r["rows"]:
-        lines.append(" ".join(f"{row[c]:>9.4g}" if isinstance(row[c], float) else f"{row[c]:>9}"
-                              for c in cols))
-    lines.append(f"test: {r['test']} ({r['n_test']} samples); threshold for precision "
-                 f">= {r['target_precision']} chosen on validation data")
-    _emit(args, r, "\n".join(lines))
+    from mjx_compose.demo import comparison_table
+
+    _emit(args, r, comparison_table(r))
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from mjx_compose.demo import run_demo
+
+    quiet = lambda *_: None  # noqa: E731
+    summary = run_demo(args.out, args.n, args.seed, args.push_seed, progress=not args.json,
+                       say=quiet if args.json else print)
+    if args.json:
+        print(json.dumps(summary))
     return 0
 
 
@@ -243,6 +246,15 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--json", action="store_true")
         p.set_defaults(func=cmd_train if name == "train" else cmd_compare)
+
+    p = sub.add_parser("demo", help="the main job on small defaults: sample, train and compare, "
+                       "then push-recovery with learned pre-conditions, saved for Rerun")
+    p.add_argument("--out", default="runs/demo")
+    p.add_argument("--n", type=int, default=1024, help="samples per controller")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed")
+    p.add_argument("--push-seed", type=int, default=3)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("inspect", help="check a dataset folder and summarize it")
     p.add_argument("--data", required=True)

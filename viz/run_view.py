@@ -48,9 +48,10 @@ def blueprint() -> rrb.Blueprint:
 def _geom_shapes(model: Model) -> dict[int, tuple[str, np.ndarray]]:
     mj = model.mj_model
     shapes = {}
+    kinds = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE))
     for g in range(1, mj.ngeom):  # 0 is the floor
         name = mj.geom(g).name or f"geom{g}"
-        if mj.geom_type[g] in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_SPHERE):
+        if int(mj.geom_type[g]) in kinds:
             shapes[g] = (name, mj.geom_size[g])
     return shapes
 
@@ -62,7 +63,7 @@ def _log_static(rec: rr.RecordingStream, model: Model) -> None:
     mj = model.mj_model
     for g, (name, size) in _geom_shapes(model).items():
         path = f"world/figure/{name}"
-        if mj.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+        if int(mj.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_SPHERE):
             rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[FIGURE_COLOR],
                                           fill_mode="solid"), static=True)
         else:  # capsule along its local z, centred on the geom frame

@@ -1,0 +1,71 @@
+"""`mjx-compose demo`: the main job end to end on small defaults.
+
+1. sample a pre-condition dataset for `balance` and for `crouch-to-stand` (planar robot);
+2. train the JAX kernel SVM and scikit-learn's SVC on each and print the comparison;
+3. save the JAX machines as learned pre-conditions and run push-recovery under the
+   supervisor with them (the other controllers keep their manual pre-conditions);
+4. save the run as a Rerun recording and say how to open it.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+
+DEMO_CONTROLLERS = ("balance", "crouch-to-stand")
+
+
+def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
+             progress: bool = True, say=print) -> dict:
+    from learning import train
+    from mjx_compose import sample_job, scenarios
+    from mjx_compose.errors import UserError
+    from mjx_compose.sampler import SamplerConfig
+
+    if n < 64:
+        raise UserError(f"--n must be at least 64 for a train/validation/test split, got {n}")
+    out = pathlib.Path(out)
+    start = time.perf_counter()
+    summary = {"out": str(out), "datasets": {}, "comparisons": {}}
+    for controller in DEMO_CONTROLLERS:
+        data = out / "data" / controller
+        say(f"[1/3] sampling {n} perturbed starts for {controller} -> {data}")
+        s = sample_job.run("planar", controller, n, seed, data, SamplerConfig(),
+                           progress=progress)
+        summary["datasets"][controller] = {k: s[k] for k in ("n", "n_success", "n_failure",
+                                                             "n_diverged", "wall_s")}
+        say(f"      {s['n_success']} successes, {s['n_failure']} failures, "
+            f"{s['n_diverged']} diverged ({s['wall_s']:.1f} s)")
+    for controller in DEMO_CONTROLLERS:
+        data = out / "data" / controller
+        say(f"[2/3] {controller}: JAX kernel SVM vs scikit-learn SVC (rbf, same split)")
+        comparison = train.compare(data, kernels=("rbf",))
+        summary["comparisons"][controller] = comparison
+        say(comparison_table(comparison))
+        trained = train.train(data, out / "preconditions" / controller, kernel="rbf",
+                              backend="jax")
+        say(f"      saved the JAX pre-condition to {trained['out']}")
+    rrd = out / "demo.rrd"
+    say(f"[3/3] push-recovery (seed {push_seed}) with the learned pre-conditions")
+    result, _ = scenarios.run_scenario("planar", "push-recovery", seed=push_seed,
+                                       preconditions=out / "preconditions", rrd=rrd,
+                                       progress=progress)
+    say(scenarios.describe(result))
+    summary["run"] = result
+    summary["wall_s"] = round(time.perf_counter() - start, 1)
+    say(f"demo done in {summary['wall_s']:.0f} s; open the recording with:  rerun {rrd}")
+    return summary
+
+
+def comparison_table(r: dict) -> str:
+    cols = ("observations", "kernel", "backend", "train_seconds", "accuracy", "balanced_accuracy",
+            "precision", "recall", "false_positive_rate", "n_support", "query_us")
+    heads = ("obs", "kernel", "backend", "train s", "acc", "bal acc", "prec", "recall", "FPR",
+             "SVs", "query us")
+    lines = [" ".join(f"{h:>9}" for h in heads)]
+    for row in r["rows"]:
+        lines.append(" ".join(f"{row[c]:>9.4g}" if isinstance(row[c], float) else f"{row[c]:>9}"
+                              for c in cols))
+    lines.append(f"test: {r['test']} ({r['n_test']} samples); threshold for precision "
+                 f">= {r['target_precision']} chosen on validation data")
+    return "\n".join(lines)

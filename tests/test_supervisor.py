@@ -1,0 +1,178 @@
+"""The supervisor's bidding (with small fake controllers), the planar repertoire, the
+get-up chain, and the Rerun recording."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import mjx_compose  # noqa: F401  (JAX set-up before jax is used)
+from controllers import make_controller, poses
+from controllers.registry import REGISTRY
+from learning.kernels import KernelParams
+from learning.precondition import LearnedPrecondition
+from mjx_compose.controller import Controller
+from mjx_compose.errors import UserError
+from mjx_compose.model import load_model
+from mjx_compose.physics import Command
+from mjx_compose.sampler import feature_names
+from mjx_compose.supervisor import Supervisor, UserCommand, parse_command
+
+
+@pytest.fixture(scope="module")
+def planar():
+    return load_model("planar")
+
+
+class Fake(Controller):
+    """Holds the standing pose. Eligible (margin 1) inside [start, stop) of simulated time;
+    its expected performance fails `fail_after` s after it wins (0: at once)."""
+
+    def __init__(self, model, name, priority, start=0.0, stop=1e9, fail_after=None,
+                 voluntary=False):
+        super().__init__(model)
+        self.name, self.priority, self.voluntary = name, priority, voluntary
+        self.window, self.fail_after = (start, stop), fail_after
+        self._pose = jnp.asarray(poses.standing_pose(model), jnp.float32)
+        self._kp = jnp.asarray(model.per_joint(poses.STAND_KP))
+        self._kd = jnp.asarray(model.per_joint(poses.STAND_KD))
+
+    def pre(self, sensors, state):
+        inside = (state.time >= self.window[0]) & (state.time < self.window[1])
+        return jnp.where(inside, 1.0, -1.0)
+
+    def expected(self, sensors, state, memory):
+        if self.fail_after is None:
+            return jnp.asarray(True)
+        return memory < self.fail_after
+
+    def act(self, sensors, state, memory, t):
+        command = Command(self._pose, self._kp, self._kd, jnp.zeros_like(self._pose))
+        return command, memory + self.model.dt
+
+
+def run(model, controllers, seconds=0.4, commands=(), preconditions=None):
+    supervisor = Supervisor(model, controllers, preconditions)
+    supervisor.reset(*poses.standing_state(model), commands)
+    record = supervisor.run(seconds)
+    return [link["controller"] for link in record.chain()], record
+
+
+def test_highest_priority_wins_and_default_is_the_fallback(planar):
+    chain, record = run(planar, [make_controller(planar, "default"),
+                                 Fake(planar, "low", 1.0), Fake(planar, "high", 5.0, stop=0.2)])
+    # The winner keeps the figure until it succeeds or fails, even once its pre-conditions
+    # stop holding (at 0.2 s): no bid runs meanwhile.
+    assert chain == ["high"]
+    chain, _ = run(planar, [make_controller(planar, "default"), Fake(planar, "late", 1.0,
+                                                                     start=0.2)])
+    assert chain == ["default", "late"]
+    assert record.arrays()["eligible"].shape == (200, 3)
+
+
+def test_failure_starts_a_new_bid(planar):
+    chain, record = run(planar, [make_controller(planar, "default"), Fake(planar, "backup", 1.0),
+                                 Fake(planar, "brittle", 5.0, fail_after=0.1, stop=0.15)])
+    assert chain == ["brittle", "backup"]
+    assert any("brittle -> backup (failure)" in e.text for e in record.events)
+
+
+def test_loop_guard_stops_a_controller_that_fails_at_once(planar):
+    chain, record = run(planar, [make_controller(planar, "default"),
+                                 Fake(planar, "flaky", 5.0, fail_after=0.0)], seconds=0.4)
+    guards = [e for e in record.events if e.kind == "guard"]
+    assert guards and "flaky" in guards[0].text
+    # Without the guard it would win and fail every other step; with it, it sits out 0.5 s.
+    assert len(chain) <= 3 and chain[-1] == "default"
+
+
+def test_command_boosts_a_voluntary_controller_and_forces_a_bid(planar):
+    controllers = [make_controller(planar, "default"), Fake(planar, "stand", 5.0),
+                   Fake(planar, "crouch", 1.0, voluntary=True)]
+    chain, _ = run(planar, controllers)
+    assert chain == ["stand"]  # voluntary: never bids on its own
+    chain, record = run(planar, controllers, commands=[UserCommand(0.2, "crouch")])
+    assert chain == ["stand", "crouch"]
+    switch = next(e for e in record.events if "-> crouch" in e.text)
+    assert switch.time == pytest.approx(0.2, abs=0.005) and "(command)" in switch.text
+
+
+def test_command_strings_parse_and_bad_ones_are_refused(planar):
+    assert parse_command("2.0:sit") == UserCommand(2.0, "sit")
+    for bad in ("2.0sit", ":sit", "two:sit", "2.0:"):
+        with pytest.raises(UserError):
+            parse_command(bad)
+    supervisor = Supervisor(planar, [make_controller(planar, "default")])
+    with pytest.raises(UserError, match="unknown controller"):
+        supervisor.reset(*poses.standing_state(planar), [UserCommand(1.0, "sit")])
+
+
+class UprightFake(Fake):
+    def pre(self, sensors, state):  # the same test a learned linear machine encodes below
+        return sensors.up[2] - 0.5
+
+
+def test_learned_and_manual_preconditions_are_interchangeable(planar):
+    names = feature_names(planar)
+    unit = np.zeros((1, len(names)), np.float32)
+    unit[0, names.index("up_z")] = 1.0
+    learned = LearnedPrecondition(
+        model="planar", model_sha256=planar.xml_sha256, controller="upright",
+        feature_names=names, kernel=KernelParams("linear", 1.0, 3, 0.0), support_vectors=unit,
+        dual_coef=np.ones(1, np.float32), intercept=-0.5, threshold=0.0,
+        feature_mean=np.zeros(len(names), np.float32),
+        feature_scale=np.ones(len(names), np.float32), info={})
+    controllers = [make_controller(planar, "default"), Fake(planar, "low", 1.0),
+                   UprightFake(planar, "upright", 5.0)]
+    manual_chain, manual = run(planar, controllers)
+    learned_chain, learned_record = run(planar, controllers, preconditions={"upright": learned})
+    assert manual_chain == learned_chain == ["upright"]
+    np.testing.assert_allclose(learned_record.arrays()["margin"][:, 2],
+                               manual.arrays()["margin"][:, 2], atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def repertoire(planar):
+    return Supervisor(planar, [make_controller(planar, n) for n in REGISTRY["planar"]])
+
+
+@pytest.mark.parametrize("name", [n for n in REGISTRY["planar"] if n != "default"])
+def test_each_controller_reaches_its_post_conditions_from_its_nominal_state(
+        planar, repertoire, name):
+    repertoire.reset(*make_controller(planar, name).nominal_state(planar), only=name)
+    reached = False
+    for _ in range(int(4.0 / planar.dt)):
+        out, _ = repertoire._call(repertoire.active, False)
+        reached |= out.done
+        assert out.ok or reached, f"{name} failed before reaching its post-conditions"
+        repertoire.step()
+    assert reached and not repertoire.diverged
+
+
+def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
+    from mjx_compose.scenarios import ended_balanced
+    from viz.run_view import log_run
+
+    repertoire.reset(*poses.lying_state(planar, face_down=True))
+    record = repertoire.run(8.0)
+    chain = [link["controller"] for link in record.chain()]
+    for step in ("prone-to-kneel", "kneel-to-crouch", "crouch-to-stand", "balance"):
+        assert step in chain
+    assert chain.index("prone-to-kneel") < chain.index("kneel-to-crouch") \
+        < chain.index("crouch-to-stand")
+    assert ended_balanced(record)
+
+    import rerun.chunk
+
+    path = log_run(record, planar, tmp_path / "prone.rrd")
+    store = rerun.chunk.RrdReader(path).store()
+    entities = set(store.schema().entity_paths())
+    for name in REGISTRY["planar"]:
+        assert f"/bids/margin/{name}" in entities
+    for entity in ("/supervisor/active", "/supervisor/events", "/world/com",
+                   "/world/com_ground", "/world/support", "/world/contacts",
+                   "/world/figure/torso_c", "/world/figure/head_c"):
+        assert entity in entities
+    summary = store.summary()
+    assert "/bids/margin/balance rows=4000" in summary.replace("  ", " ")
