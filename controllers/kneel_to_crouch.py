@@ -7,8 +7,9 @@ in MuJoCo C from two kneeling states, `poses.kneel_state` and where prone-to-kne
 
 Pre-conditions: kneeling (`prone_to_kneel.kneeling`: a knee and a hand down, pelvis
   0.4-0.7 m high and pitched 45-85 degrees forward, nearly at rest).
-Post-conditions: squatting: both feet down, COM inside their support by 1 cm, no knee,
-  pelvis or torso on the ground (hands may touch), pelvis between 0.3 and 0.8 m, COM slower than 0.3 m/s.
+Post-conditions (`squatting`): both feet down, COM inside their support by 1 cm, no
+  knee, pelvis or torso on the ground (hands may touch), pelvis between 0.3 and 0.8 m,
+  COM slower than 0.3 m/s.
 Expected performance: the head and torso stay off the ground, the figure does not roll
   onto its back, and the squat comes within `time_limit` seconds.
 Nominal state: `poses.kneel_state`, on hands and knees at rest.

@@ -1,0 +1,116 @@
+"""Push-recovery under the supervisor: how often the planar robot ends upright and balanced,
+by push band, with manual (and, if given, learned) pre-conditions; the real-time factor and
+the cost of one bid. Writes benchmarks/results/supervisor.json.
+
+    python benchmarks/supervisor.py [--runs 100] [--preconditions runs/demo/preconditions]
+
+A run stops early once balance has held the figure with its pre-conditions true for 0.5 s
+after the push; otherwise it lasts 10 s. The real-time factor counts stepping only (the
+one compile per supervisor is excluded and reported separately).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import pathlib
+import time
+
+import numpy as np
+
+import mjx_compose  # noqa: F401
+from controllers import make_controller, poses
+from controllers.registry import controller_names
+from mjx_compose.model import load_model
+from mjx_compose.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, _push_fn,
+                                   load_preconditions, random_push)
+from mjx_compose.supervisor import Supervisor
+
+RESULTS = pathlib.Path(__file__).parent / "results" / "supervisor.json"
+SECONDS, HOLD = 10.0, 0.5
+
+
+def recover(supervisor: Supervisor, model, force: float, direction: float) -> tuple[bool, float]:
+    supervisor.reset(*poses.standing_state(model))
+    push = _push_fn(model, force, direction)
+    balance = supervisor.names.index("balance")
+    held_since = None
+    for _ in range(int(round(SECONDS / model.dt))):
+        t = supervisor.data.time
+        supervisor.force = push(t)
+        supervisor.step()
+        if supervisor.diverged:
+            return False, t
+        ok = supervisor.active == balance and supervisor.record.margin[-1][balance] > 0
+        held_since = (held_since if held_since is not None else t) if ok else None
+        if held_since is not None and t > PUSH_START + PUSH_DURATION \
+                and t - held_since >= HOLD:
+            return True, t
+    return False, SECONDS
+
+
+def bench_bands(supervisor: Supervisor, model, runs: int) -> dict:
+    out = {}
+    for band in PUSH_BANDS:
+        successes, chains, sim, wall = 0, collections.Counter(), 0.0, 0.0
+        for seed in range(runs):
+            force, direction = random_push(model, seed, band)
+            start = time.perf_counter()
+            ok, seconds = recover(supervisor, model, force, direction)
+            wall += time.perf_counter() - start
+            sim += seconds
+            successes += ok
+            chain = " > ".join(link["controller"] for link in supervisor.record.chain())
+            chains[("ok: " if ok else "FAILED: ") + chain] += 1
+        out[band] = {"force_range_n": PUSH_BANDS[band], "runs": runs,
+                     "recovered_fraction": round(successes / runs, 3),
+                     "real_time_factor": round(sim / wall, 2),
+                     "top_chains": dict(chains.most_common(5))}
+        print(f"{band:>7}: {successes}/{runs} recovered, real-time factor {sim / wall:.1f}")
+    return out
+
+
+def bid_cost_us(supervisor: Supervisor, repeats: int = 20000) -> dict:
+    margins = np.linspace(-1, 1, len(supervisor.names))
+    start = time.perf_counter()
+    for _ in range(repeats):
+        supervisor.choose(supervisor.eligibility(margins, 1.0, None))
+    bid = (time.perf_counter() - start) / repeats * 1e6
+    start = time.perf_counter()
+    for _ in range(2000):
+        supervisor._call(supervisor.active, False)
+    tick = (time.perf_counter() - start) / 2000 * 1e6
+    return {"bid_us": round(bid, 2), "tick_us": round(tick, 1)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--runs", type=int, default=100)
+    parser.add_argument("--preconditions", help="folder of learned pre-conditions")
+    args = parser.parse_args()
+    model = load_model("planar")
+    names = controller_names("planar")
+    results = {"model": "planar", "seconds": SECONDS, "push_seconds": PUSH_DURATION}
+    variants = {"manual": {}}
+    if args.preconditions:
+        variants["learned"] = load_preconditions(model, args.preconditions, names)
+    for label, learned in variants.items():
+        start = time.perf_counter()
+        supervisor = Supervisor(model, [make_controller(model, n) for n in names], learned)
+        supervisor.reset(*poses.standing_state(model))
+        supervisor.run(model.dt)
+        compile_s = time.perf_counter() - start
+        print(f"{label} pre-conditions ({', '.join(sorted(learned)) or 'all manual'}):")
+        results[label] = {"learned": sorted(learned), "compile_s": round(compile_s, 2),
+                          "bands": bench_bands(supervisor, model, args.runs),
+                          **bid_cost_us(supervisor)}
+        print(f"   one bid {results[label]['bid_us']} us, one tick "
+              f"{results[label]['tick_us']} us")
+    RESULTS.parent.mkdir(exist_ok=True)
+    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,55 @@
+"""`mjx-compose run --scenario`: the summary, JSON, the recording, and bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+from test_cli import mjx_compose
+
+
+def test_getup_prone_scenario_ends_balanced_and_writes_a_recording(tmp_path):
+    rrd = tmp_path / "prone.rrd"
+    out = mjx_compose("run", "--model", "planar", "--scenario", "getup-prone", "--seconds", "8",
+                      "--rrd", str(rrd), "--json")
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    chain = [link["controller"] for link in result["chain"]]
+    assert result["ended_balanced"] and chain[-1] == "balance"
+    assert {"prone-to-kneel", "kneel-to-crouch", "crouch-to-stand"} <= set(chain)
+    assert result["rrd"] == str(rrd) and rrd.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--scenario", "cartwheel"], "unknown scenario 'cartwheel'"),
+    (["--scenario", "push-recovery", "--command", "2.0:sit"], "unknown controller"),
+    (["--scenario", "push-recovery", "--command", "soon:crouch"], "malformed command"),
+    (["--scenario", "push-recovery", "--push-band", "huge"], "unknown push band"),
+    (["--scenario", "getup-prone", "--model", "skeleton"], "get-up repertoire"),
+    (["--scenario", "push-recovery", "--preconditions", "no/such/folder"], "not a folder"),
+])
+def test_bad_scenario_input_exits_2_with_one_line(args, message):
+    out = mjx_compose("run", *args)
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_preconditions_learned_for_another_model_are_refused(tmp_path):
+    from learning.kernels import KernelParams
+    from learning.precondition import LearnedPrecondition
+    from mjx_compose.model import load_model
+    from mjx_compose.sampler import feature_names
+
+    skeleton = load_model("skeleton")
+    names = feature_names(skeleton)
+    d = len(names)
+    LearnedPrecondition("skeleton", skeleton.xml_sha256, "balance", names,
+                        KernelParams("rbf", 0.1, 3, 0.0), np.zeros((2, d), np.float32),
+                        np.ones(2, np.float32), 0.0, 0.0, np.zeros(d, np.float32),
+                        np.ones(d, np.float32), {}).save(tmp_path / "pre" / "balance")
+    before = sorted(p.name for p in (tmp_path / "pre" / "balance").iterdir())
+    out = mjx_compose("run", "--scenario", "push-recovery", "--preconditions",
+                      str(tmp_path / "pre"))
+    assert out.returncode == 2
+    assert "for model 'skeleton', not 'planar'" in out.stderr
+    assert sorted(p.name for p in (tmp_path / "pre" / "balance").iterdir()) == before
