@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_compose.model import Model
-from mjx_compose.physics import Command, State
+from mjx_compose.physics import Command, State, joint_angles
 from mjx_compose.sensors import Sensors
 
 
@@ -107,15 +107,12 @@ class PoseController(Controller):
         return self.fsm.init_memory(joint_angles)
 
     def act(self, sensors, state, memory, t):
-        from mjx_compose.physics import joint_angles
-
         angles = joint_angles(self.model, state.qpos)
         command, memory = self.fsm.step(sensors, state, memory, angles, self.model.dt)
         return self.adjust(command, sensors, state, memory), memory
 
     def adjust(self, command: Command, sensors, state, memory) -> Command:
         return command
-
 
 
 class FSMMemory(NamedTuple):
