@@ -33,6 +33,7 @@ import numpy as np
 from controllers import poses
 from mjx_compose.controller import Controller, horizontal, soft_min, upright_margin
 from mjx_compose.physics import Command
+from mjx_compose.sensors import support_centre
 
 
 @dataclass(frozen=True)
@@ -119,10 +120,9 @@ class BalanceController(Controller):
                 & (horizontal(sensors.com_vel) < c.settled_speed))
 
     def _com_error(self, sensors):
-        valid = sensors.support_valid
-        centre = jnp.sum(jnp.where(valid[:, None], sensors.support_vertices[:, :2], 0.0), 0)
-        centre = centre / jnp.maximum(jnp.sum(valid), 1)
-        feet = jnp.where(jnp.any(valid), centre, sensors.com_pos[:2] - self._com_rest)
+        # No foot down: no error (the centre would be the COM itself).
+        touching = jnp.any(sensors.support_valid)
+        feet = jnp.where(touching, support_centre(sensors), sensors.com_pos[:2] - self._com_rest)
         return sensors.com_pos[:2] - feet - self._com_rest
 
     def act(self, sensors, state, memory, t):

@@ -22,7 +22,8 @@ import jax.numpy as jnp
 
 from controllers import poses
 from mjx_compose.controller import (PoseController, PoseFSM, both_feet_down, horizontal,
-                                    sign_margin, soft_min, support_centre, upright_margin)
+                                    sign_margin, soft_min, upright_margin)
+from mjx_compose.sensors import support_centre
 
 
 @dataclass(frozen=True)

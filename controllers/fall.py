@@ -26,8 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from controllers import poses
-from mjx_compose.controller import Controller, soft_min, support_centre
+from mjx_compose.controller import Controller, soft_min
 from mjx_compose.physics import Command
+from mjx_compose.sensors import support_centre
 
 
 @dataclass(frozen=True)

@@ -77,15 +77,6 @@ def horizontal(v: jax.Array) -> jax.Array:
     return jnp.linalg.norm(v[:2])
 
 
-def support_centre(sensors: Sensors) -> jax.Array:
-    """Horizontal centre of the touching heel/toe points (the COM's own projection when
-    no foot touches)."""
-    valid = sensors.support_valid
-    total = jnp.sum(jnp.where(valid[:, None], sensors.support_vertices[:, :2], 0.0), 0)
-    centre = total / jnp.maximum(jnp.sum(valid), 1)
-    return jnp.where(jnp.any(valid), centre, sensors.com_pos[:2])
-
-
 def both_feet_down(sensors: Sensors) -> jax.Array:
     return sensors.contacts.foot_l & sensors.contacts.foot_r
 

@@ -99,9 +99,7 @@ def feature_names(model: Model) -> list[str]:
 
 def features(model: Model, data, obs: sensing.Sensors) -> jax.Array:
     keep = np.arange(1 if model.planar else 2, model.mj_model.nq)
-    valid = obs.support_valid
-    centre = jnp.sum(jnp.where(valid[:, None], obs.support_vertices[:, :2], 0.0), 0)
-    centre = jnp.where(jnp.any(valid), centre / jnp.maximum(jnp.sum(valid), 1), obs.com_pos[:2])
+    centre = sensing.support_centre(obs)
     return jnp.concatenate([data.qpos[keep], data.qvel, obs.com_pos[:2] - centre,
                             obs.com_vel, obs.com_margin[None], obs.up])
 

@@ -130,6 +130,15 @@ def support_margin(model: Model, point, vertices, valid):
     return polygon_margin(point[:2], vertices[:, :2], valid)
 
 
+def support_centre(sensors: "Sensors") -> jax.Array:
+    """Horizontal centre of the touching heel/toe points (the COM's own projection when
+    no foot touches)."""
+    valid = sensors.support_valid
+    total = jnp.sum(jnp.where(valid[:, None], sensors.support_vertices[:, :2], 0.0), 0)
+    centre = total / jnp.maximum(jnp.sum(valid), 1)
+    return jnp.where(jnp.any(valid), centre, sensors.com_pos[:2])
+
+
 def _translational_dofs(model: Model):
     # planar: root_x, root_z slides; skeleton: the free joint's world-frame translation.
     return (np.array([0, -1, 1]) if model.planar else np.array([0, 1, 2]))
