@@ -157,6 +157,24 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    from mjx_compose import dataset
+    from viz.dataset_view import log_dataset
+
+    x, y, meta = dataset.load(args.data)
+    pre = None
+    if args.precondition:
+        from learning.precondition import load
+
+        pre = load(args.precondition, model=meta["model"], controller=meta["controller"])
+    features = [f.strip() for f in args.features.split(",") if f.strip()]
+    path = log_dataset(x, y, meta, features, args.rrd, pre)
+    _emit(args, {"rrd": str(path), "n": int(len(y)), "features": features},
+          f"{len(y)} starts ({int((y > 0).sum())} successes) in {features[0]} vs {features[1]}"
+          f"{' with the learned margin' if pre else ''} -> {path}  (open it with: rerun {path})")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from mjx_compose.demo import run_demo
 
@@ -246,6 +264,16 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--json", action="store_true")
         p.set_defaults(func=cmd_train if name == "train" else cmd_compare)
+
+    p = sub.add_parser("view", help="a dataset's starts in two features (and a learned "
+                       "pre-condition's margin over them) as a Rerun recording")
+    p.add_argument("--data", required=True, help="dataset folder")
+    p.add_argument("--features", default="com_offset_x,com_vel_x",
+                   help="two feature names (see `mjx-compose inspect`)")
+    p.add_argument("--precondition", help="a learned pre-condition folder to overlay")
+    p.add_argument("--rrd", required=True, help="where to save the recording")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("demo", help="the main job on small defaults: sample, train and compare, "
                        "then push-recovery with learned pre-conditions, saved for Rerun")

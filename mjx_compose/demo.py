@@ -4,7 +4,8 @@
 2. train the JAX kernel SVM and scikit-learn's SVC on each and print the comparison;
 3. save the JAX machines as learned pre-conditions and run push-recovery under the
    supervisor with them (the other controllers keep their manual pre-conditions);
-4. save the run as a Rerun recording and say how to open it.
+4. save the run as a Rerun recording, and each dataset with its learned margin over the
+   COM offset and velocity as another, and say how to open them.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ DEMO_CONTROLLERS = ("balance", "crouch-to-stand")
 def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
              progress: bool = True, say=print) -> dict:
     from learning import train
+    from learning.precondition import load
+    from mjx_compose import dataset
+    from viz.dataset_view import log_dataset
     from mjx_compose import sample_job, scenarios
     from mjx_compose.errors import UserError
     from mjx_compose.sampler import SamplerConfig
@@ -45,6 +49,10 @@ def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
         trained = train.train(data, out / "preconditions" / controller, kernel="rbf",
                               backend="jax")
         say(f"      saved the JAX pre-condition to {trained['out']}")
+        view = log_dataset(*dataset.load(data), ["com_offset_x", "com_vel_x"],
+                           out / f"{controller}-dataset.rrd", load(trained["out"]))
+        summary.setdefault("dataset_views", []).append(str(view))
+        say(f"      dataset and learned margin (COM offset vs COM velocity): rerun {view}")
     rrd = out / "demo.rrd"
     say(f"[3/3] push-recovery (seed {push_seed}) with the learned pre-conditions")
     result, _ = scenarios.run_scenario("planar", "push-recovery", seed=push_seed,
