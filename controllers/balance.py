@@ -12,14 +12,15 @@ Observation: the shared `Sensors` (COM position, velocity, acceleration, support
 polygon margin, foot contacts, pelvis up vector).
 
 Pre-conditions (margin = the smallest of these normalized slacks, > 0 when all hold):
-  * upright: pelvis within `max_tilt_deg` of vertical;
+  * upright: pelvis within `max_tilt_deg` of vertical and higher than `min_height`;
   * both feet on the ground;
   * COM ground projection inside the support polygon by `min_com_margin`;
   * horizontal COM speed under `max_com_speed`, COM acceleration under `max_com_acc`.
 Post-conditions (settled): both feet down, upright, COM inside the support polygon
   by `settled_margin`, horizontal COM speed under `settled_speed`.
 Expected performance: the pre-conditions with `expected_slack` times looser
-  thresholds (the paper's E = P, with room to work).
+  thresholds (the paper's E = P, with room to work): one foot down is enough, and the
+  COM is measured against the whole feet rather than only the touching heel/toe points.
 Nominal state: standing at the equilibrium lean, at rest.
 """
 
@@ -33,12 +34,13 @@ import numpy as np
 from controllers import poses
 from mjx_compose.controller import Controller, horizontal, soft_min, upright_margin
 from mjx_compose.physics import Command
-from mjx_compose.sensors import support_centre
+from mjx_compose.sensors import feet_margin, support_centre
 
 
 @dataclass(frozen=True)
 class BalanceConfig:
     max_tilt_deg: float = 20.0
+    min_height: float = 0.85  # m, pelvis: standing, not squatting
     min_com_margin: float = 0.0  # m
     max_com_speed: float = 0.6  # m/s
     max_com_acc: float = 8.0  # m/s^2
@@ -61,6 +63,7 @@ class BalanceController(Controller):
     name = "balance"
     priority = 5.0
     voluntary = False
+    sustains = True
 
     @staticmethod
     def default_config():
@@ -93,24 +96,30 @@ class BalanceController(Controller):
         feet = data.geom_xpos[model.support_geoms, :2].mean(axis=0)
         return data.subtree_com[model.pelvis_body, :2] - feet
 
-    def _margin(self, sensors, slack: float):
+    def _margin(self, sensors, slack: float, com_margin):
         c = self.config
-        both_feet = jnp.where(sensors.contacts.foot_l & sensors.contacts.foot_r, 1.0, -1.0)
+        feet = sensors.contacts.foot_l & sensors.contacts.foot_r
+        if slack > 1.0:  # expected performance: a foot may leave the ground for a moment
+            feet = sensors.contacts.foot_l | sensors.contacts.foot_r
+        both_feet = jnp.where(feet, 1.0, -1.0)
         speed = horizontal(sensors.com_vel)
         acc = horizontal(sensors.com_acc)
         return soft_min(
             upright_margin(sensors, c.max_tilt_deg * slack),
+            (sensors.pelvis_pos[2] - c.min_height / slack) / 0.1,
             both_feet,
-            (sensors.com_margin - c.min_com_margin + 0.02 * (slack - 1.0)) / 0.05,
+            (com_margin - c.min_com_margin + 0.02 * (slack - 1.0)) / 0.05,
             (c.max_com_speed * slack - speed) / (c.max_com_speed * slack),
             (c.max_com_acc * slack - acc) / (c.max_com_acc * slack),
         )
 
     def pre(self, sensors, state):
-        return self._margin(sensors, 1.0)
+        return self._margin(sensors, 1.0, sensors.com_margin)
 
     def expected(self, sensors, state, memory):
-        return self._margin(sensors, self.config.expected_slack) > 0.0
+        # Against the whole feet: a toe lifting for a moment is not a loss of balance.
+        return self._margin(sensors, self.config.expected_slack,
+                            feet_margin(self.model, sensors)) > 0.0
 
     def post(self, sensors, state):
         c = self.config

@@ -8,7 +8,8 @@ Pre-conditions: both feet flat on the ground, COM ground projection inside the s
   interval, pelvis between `min_height` and `max_height` (crouched), pelvis within
   `max_tilt_deg` of vertical, COM speed under `max_speed`.
 Post-conditions: standing: pelvis above `stand_height`, upright within 15 deg, both feet
-  down, COM inside the support by 1 cm and slower than 0.15 m/s (balance takes over).
+  down, COM inside the support by 1 cm and slower than 0.15 m/s, vertically too: it has
+  stopped rising (balance takes over).
 Expected performance: a foot stays down, the COM stays within 5 cm of the feet (heel to
   toe, touching or not), and the figure is up within `time_limit` seconds.
 Nominal state: the squat of `poses.crouch_pose`, feet flat, COM over the feet, at rest.
@@ -23,7 +24,7 @@ import jax.numpy as jnp
 from controllers import poses
 from mjx_compose.controller import (PoseController, PoseFSM, both_feet_down, horizontal,
                                     sign_margin, soft_min, upright_margin)
-from mjx_compose.sensors import support_centre
+from mjx_compose.sensors import feet_margin, support_centre
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,7 @@ class CrouchToStandConfig:
     max_height: float = 0.85
     max_tilt_deg: float = 60.0
     max_speed: float = 0.5
-    stand_height: float = 0.98
+    stand_height: float = 1.0
     rise_seconds: float = 1.4
     time_limit: float = 4.0
     ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
@@ -74,14 +75,13 @@ class CrouchToStand(PoseController):
     def post(self, sensors, state):
         return (both_feet_down(sensors) & (sensors.pelvis_pos[2] > self.config.stand_height)
                 & (upright_margin(sensors, 15.0) > 0) & (sensors.com_margin > 0.01)
-                & (horizontal(sensors.com_vel) < 0.15))
+                & (jnp.linalg.norm(sensors.com_vel) < 0.15))
 
     def expected(self, sensors, state, memory):
-        # Against the whole feet, not only the touching points: a toe lifting for a moment
-        # as the figure rocks is not a failure.
-        xs = sensors.support_vertices[:, 0]
-        over_feet = jnp.minimum(sensors.com_pos[0] - xs.min(), xs.max() - sensors.com_pos[0])
-        return ((sensors.contacts.foot_l | sensors.contacts.foot_r) & (over_feet > -0.05)
+        # Against the whole feet: a toe lifting for a moment as the figure rocks is not a
+        # failure.
+        return ((sensors.contacts.foot_l | sensors.contacts.foot_r)
+                & (feet_margin(self.model, sensors) > -0.05)
                 & (memory.elapsed < self.config.time_limit))
 
     def adjust(self, command, sensors, state, memory):

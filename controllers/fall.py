@@ -1,8 +1,9 @@
 """`fall`: the protective arm reaction of PAPER.md section III, for either direction.
 
 When balance is lost the fall direction is read once (where the COM is heading relative
-to the feet) and kept: falling forward, the arms extend toward the ground ahead, the head
-comes up and hips and knees bend to lower the body, so the hands absorb the impact;
+to the feet) and kept: falling forward, the arms point at the ground just ahead (whatever the trunk's pitch),
+the head comes up and hips and knees bend to lower the body, so the hands absorb the
+impact and the figure lands on hands and knees;
 falling backward, the figure sits down (hips and knees flex, chin tucked) with the arms
 reaching back, so the pelvis and hands land first and the head is spared.
 
@@ -40,6 +41,15 @@ class FallConfig:
     rest_speed: float = 0.3
     contact_time: float = 3.0
     nominal_speed: float = 0.6
+    # Falling forward: the arms reach `forward_reach_deg` ahead of straight down (in the
+    # world, whatever the trunk's pitch), so the hands meet the ground first.
+    forward_reach_deg: float = 34.0
+    forward_elbow_deg: float = 67.0
+    forward_waist_deg: float = 26.0
+    forward_hip_deg: float = -61.0
+    forward_knee_deg: float = 108.0
+    forward_ankle_deg: float = 8.0
+    shoulder_kp: float = 183.0  # found by a search over pushes of 300-500 N
 
 
 def default_config() -> FallConfig:
@@ -61,13 +71,17 @@ class Fall(Controller):
 
     def __init__(self, model, config=None):
         super().__init__(model, config)
-        forward = model.pose({"shoulder": 100, "elbow": 15, "waist": 10, "neck": -25,
-                              "hip": -75, "knee": 95, "ankle": 30})
+        c = self.config
+        forward = model.pose({"elbow": c.forward_elbow_deg, "waist": c.forward_waist_deg,
+                              "neck": -25, "hip": c.forward_hip_deg, "knee": c.forward_knee_deg,
+                              "ankle": c.forward_ankle_deg})
+        self._shoulders = np.array(model.flexion_indices("shoulder"))
+        self._waist = model.flexion_indices("waist")[0]
         backward = model.pose({"shoulder": -60, "elbow": 10, "waist": 40, "neck": 50,
                                "hip": -80, "knee": 80})
         self._poses = jnp.asarray(np.stack([backward, forward]), jnp.float32)
         self._kp = jnp.asarray(model.per_joint({"waist": 200, "neck": 100, "head": 40,
-                                                "shoulder": 120, "elbow": 70, "hip": 200,
+                                                "shoulder": c.shoulder_kp, "elbow": 70, "hip": 200,
                                                 "knee": 150, "ankle": 60}))
         self._kd = jnp.asarray(model.per_joint({"waist": 20, "neck": 8, "head": 3,
                                                 "shoulder": 8, "elbow": 6, "hip": 20,
@@ -92,7 +106,11 @@ class Fall(Controller):
 
     def act(self, sensors, state, memory, t):
         direction = jnp.where(memory.direction == 0.0, self._heading(sensors), memory.direction)
-        target = jnp.where(direction > 0, self._poses[1], self._poses[0])
+        trunk_pitch = jnp.arctan2(sensors.up[0], sensors.up[2]) + state.qpos[
+            self.model.actuated_qpos[self._waist]]
+        reach = trunk_pitch + np.deg2rad(self.config.forward_reach_deg)
+        forward = self._poses[1].at[self._shoulders].set(jnp.clip(reach, 0.0, 2.6))
+        target = jnp.where(direction > 0, forward, self._poses[0])
         command = Command(target, self._kp, self._kd, jnp.zeros_like(target))
         return command, FallMemory(direction, memory.elapsed + self.model.dt)
 

@@ -10,13 +10,15 @@ from controllers.default import DefaultController
 from controllers.fall import Fall
 from controllers.kneel_to_crouch import KneelToCrouch
 from controllers.prone_to_kneel import ProneToKneel
+from controllers.supine_to_kneel import SupineToKneel
 from mjx_compose.errors import unknown_name
 from mjx_compose.model import MODEL_NAMES, Model, load_model
 
 REGISTRY: dict[str, dict[str, type]] = {
     "planar": {"default": DefaultController, "balance": BalanceController,
                "crouch-to-stand": CrouchToStand, "prone-to-kneel": ProneToKneel,
-               "kneel-to-crouch": KneelToCrouch, "fall": Fall},
+               "kneel-to-crouch": KneelToCrouch, "fall": Fall,
+               "supine-to-kneel": SupineToKneel},
     "skeleton": {"default": DefaultController, "balance": BalanceController},
 }
 

@@ -29,6 +29,9 @@ class Controller:
     name: str = "controller"
     priority: float = 1.0
     voluntary: bool = False  # True: acts only on a user command
+    # True for a controller whose job goes on once its post-conditions hold (balance):
+    # after a success it stays eligible in the new bid; others hand the figure over.
+    sustains: bool = False
 
     def __init__(self, model: Model, config=None):
         self.model = model

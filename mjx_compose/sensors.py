@@ -139,6 +139,13 @@ def support_centre(sensors: "Sensors") -> jax.Array:
     return jnp.where(jnp.any(valid), centre, sensors.com_pos[:2])
 
 
+def feet_margin(model: Model, sensors: "Sensors") -> jax.Array:
+    """The COM's margin to the whole feet (every heel/toe point, touching or not): unlike
+    `com_margin` it does not jump when a heel or toe lifts for a moment."""
+    everywhere = jnp.ones_like(sensors.support_valid)
+    return support_margin(model, sensors.com_pos, sensors.support_vertices, everywhere)
+
+
 def _translational_dofs(model: Model):
     # planar: root_x, root_z slides; skeleton: the free joint's world-frame translation.
     return (np.array([0, -1, 1]) if model.planar else np.array([0, 1, 2]))

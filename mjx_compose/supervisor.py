@@ -8,7 +8,7 @@ Each step (`Supervisor.step`):
      controllers are eligible only while the user has asked for them;
   3. the highest priority wins (a requested controller gets `command_boost` on top),
      `default` when nobody is eligible; a new winner starts from fresh memory; after a
-     success the active controller stays eligible (it brought the figure where it is);
+     success a sustaining controller (`Controller.sustains`, e.g. balance) stays eligible;
   4. the loop guard: a controller that fails within `guard_seconds` of winning may not
      bid again for `guard_cooldown` seconds.
 
@@ -319,8 +319,8 @@ class Supervisor:
         bid = (force_bid or failed or done or self.active == self.default_index) \
             and self.only is None
         eligible = self.eligibility(margins, time, self.active if failed else None)
-        if done and not failed and self.active != self.default_index:
-            eligible[self.active] = True  # its own post-conditions hold: it may keep the figure
+        if done and not failed and self.controllers[self.active].sustains:
+            eligible[self.active] = True  # e.g. balance: settled is where it keeps working
         if bid:
             if failed and time - self.activated_at <= self.config.guard_seconds:
                 self.barred_until[self.active] = time + self.config.guard_cooldown
