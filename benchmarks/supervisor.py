@@ -23,7 +23,7 @@ import mjx_compose  # noqa: F401
 from controllers import make_controller, poses
 from controllers.registry import controller_names
 from mjx_compose.model import load_model
-from mjx_compose.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, _push_fn,
+from mjx_compose.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, pelvis_push,
                                    load_preconditions, random_push)
 from mjx_compose.supervisor import Supervisor
 
@@ -33,7 +33,7 @@ SECONDS, HOLD = 10.0, 0.5
 
 def recover(supervisor: Supervisor, model, force: float, direction: float) -> tuple[bool, float]:
     supervisor.reset(*poses.standing_state(model))
-    push = _push_fn(model, force, direction)
+    push = pelvis_push(model, force, direction)
     balance = supervisor.names.index("balance")
     held_since = None
     for _ in range(int(round(SECONDS / model.dt))):

@@ -96,12 +96,9 @@ class BalanceController(Controller):
         feet = data.geom_xpos[model.support_geoms, :2].mean(axis=0)
         return data.subtree_com[model.pelvis_body, :2] - feet
 
-    def _margin(self, sensors, slack: float, com_margin):
+    def _margin(self, sensors, slack: float, com_margin, feet_down):
         c = self.config
-        feet = sensors.contacts.foot_l & sensors.contacts.foot_r
-        if slack > 1.0:  # expected performance: a foot may leave the ground for a moment
-            feet = sensors.contacts.foot_l | sensors.contacts.foot_r
-        both_feet = jnp.where(feet, 1.0, -1.0)
+        both_feet = jnp.where(feet_down, 1.0, -1.0)
         speed = horizontal(sensors.com_vel)
         acc = horizontal(sensors.com_acc)
         return soft_min(
@@ -114,12 +111,15 @@ class BalanceController(Controller):
         )
 
     def pre(self, sensors, state):
-        return self._margin(sensors, 1.0, sensors.com_margin)
+        contacts = sensors.contacts
+        return self._margin(sensors, 1.0, sensors.com_margin, contacts.foot_l & contacts.foot_r)
 
     def expected(self, sensors, state, memory):
-        # Against the whole feet: a toe lifting for a moment is not a loss of balance.
-        return self._margin(sensors, self.config.expected_slack,
-                            feet_margin(self.model, sensors)) > 0.0
+        # One foot, and the whole feet: a heel, toe or foot lifting for a moment is not a
+        # loss of balance.
+        contacts = sensors.contacts
+        return self._margin(sensors, self.config.expected_slack, feet_margin(self.model, sensors),
+                            contacts.foot_l | contacts.foot_r) > 0.0
 
     def post(self, sensors, state):
         c = self.config

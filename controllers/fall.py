@@ -1,11 +1,12 @@
 """`fall`: the protective arm reaction of PAPER.md section III, for either direction.
 
 When balance is lost the fall direction is read once (where the COM is heading relative
-to the feet) and kept: falling forward, the arms point at the ground just ahead (whatever the trunk's pitch),
-the head comes up and hips and knees bend to lower the body, so the hands absorb the
-impact and the figure lands on hands and knees;
-falling backward, the figure sits down (hips and knees flex, chin tucked) with the arms
-reaching back, so the pelvis and hands land first and the head is spared.
+to the feet) and kept. Falling forward, the arms point at the ground just ahead in the
+world frame (whatever the trunk's pitch), the head comes up and hips and knees bend, so
+the hands absorb the impact and the figure lands on hands and knees (the forward angles
+came from a search in MuJoCo C over 300-500 N pushes). Falling backward, the figure sits
+down (hips and knees flex, chin tucked) with the arms reaching back, so the pelvis and
+hands land first and the head is spared.
 
 Pre-conditions: not balanced (COM ground projection `min_outside` m outside the support,
   or the pelvis tilted past `min_tilt_deg`), pelvis higher than `min_height` (still

@@ -108,7 +108,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         direction = direction if push_direction is None else push_direction
         if not (math.isfinite(force) and force >= 0):
             raise UserError(f"--push-force must be a non-negative number, got {force}")
-        push = _push_fn(model, force, direction)
+        push = pelvis_push(model, force, direction)
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
     record = supervisor.run(seconds, push, bar)
@@ -134,7 +134,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     return result, record
 
 
-def _push_fn(model: Model, force: float, direction: float):
+def pelvis_push(model: Model, force: float, direction: float):
+    """time -> pelvis force (3,): `force` N toward `direction_deg` during the scenario's push."""
     from mjx_compose.single import push_vector
 
     vector = push_vector(model, force, direction).astype(np.float64)
