@@ -199,7 +199,6 @@ class Supervisor:
         unknown = sorted(set(preconditions) - set(self.names))
         if unknown:
             raise UserError(f"learned pre-conditions for controllers not in this run: {unknown}")
-        self.learned = sorted(preconditions)
         self.margin_fns = [
             learned_margin(model, preconditions[c.name], self.config.domain_limit)
             if c.name in preconditions else manual_margin(c) for c in self.controllers]
