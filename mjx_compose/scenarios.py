@@ -71,8 +71,8 @@ def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
 
 
 def ended_balanced(record: Record) -> bool:
-    """Upright, both feet down, and the balance controller active with its pre-conditions
-    holding over the last 0.5 s."""
+    """The balance controller active, with its pre-conditions (upright, both feet down,
+    COM inside the support, slow) holding, over the last 0.5 s."""
     a = record.arrays()
     if "balance" not in record.names or len(a["time"]) == 0:
         return False
@@ -84,7 +84,8 @@ def ended_balanced(record: Record) -> bool:
 def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float = 10.0,
                  commands: Sequence[UserCommand] = (), preconditions=None,
                  push_force: float | None = None, push_direction: float | None = None,
-                 push_band: str | None = None, rrd=None, progress: bool = False) -> dict:
+                 push_band: str | None = None, rrd=None,
+                 progress: bool = False) -> tuple[dict, Record]:
     from controllers import make_controller
     from controllers.registry import controller_names
 
@@ -109,6 +110,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         if not (math.isfinite(force) and force >= 0):
             raise UserError(f"--push-force must be a non-negative number, got {force}")
         push = pelvis_push(model, force, direction)
+    supervisor._call(supervisor.active, False)  # compile first: time the stepping only
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
     record = supervisor.run(seconds, push, bar)
