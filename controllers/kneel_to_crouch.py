@@ -59,10 +59,8 @@ class KneelToCrouch(PoseController):
                                "elbow": 29, "waist": -14})
         squat = model.pose({"hip": -151, "knee": 156, "ankle": -45, "shoulder": 16, "elbow": 48,
                             "waist": -5})
-        kp = model.per_joint({"waist": 300, "neck": 100, "head": 40, "shoulder": 120,
-                              "elbow": 90, "hip": 300, "knee": 300, "ankle": 150})
-        kd = model.per_joint({"waist": 30, "neck": 8, "head": 3, "shoulder": 10, "elbow": 8,
-                              "hip": 25, "knee": 25, "ankle": 12})
+        kp = model.per_joint(dict(poses.GROUND_KP, ankle=150))
+        kd = model.per_joint(dict(poses.GROUND_KD, ankle=12))
         self.fsm = PoseFSM([tuck, sit_back, squat, poses.crouch_pose(model)], kp, kd,
                            [0.3, 0.6, 0.5, 10.0], blend=[0.25, 0.5, 0.4, 0.4])
 

@@ -14,6 +14,12 @@ STAND_KP = {"waist": 500, "neck": 200, "head": 80, "shoulder": 60, "elbow": 40, 
             "hip": 800, "knee": 800, "ankle": 600}
 STAND_KD = {"waist": 40, "neck": 12, "head": 4, "shoulder": 5, "elbow": 3, "wrist": 1,
             "hip": 60, "knee": 60, "ankle": 40}
+# Gains for getting up off the ground (the get-up searches ran with these, per-controller
+# overrides noted where they differ).
+GROUND_KP = {"waist": 300, "neck": 100, "head": 40, "shoulder": 120, "elbow": 90, "hip": 300,
+             "knee": 300, "ankle": 60}
+GROUND_KD = {"waist": 30, "neck": 8, "head": 3, "shoulder": 10, "elbow": 8, "hip": 25,
+             "knee": 25, "ankle": 5}
 
 
 def standing_pose(model: Model) -> np.ndarray:

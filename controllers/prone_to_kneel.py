@@ -35,6 +35,16 @@ def default_config() -> ProneToKneelConfig:
     return ProneToKneelConfig()
 
 
+def lying_margin(sensors, face_down: bool, max_face_angle_deg: float, max_height: float,
+                 max_speed: float) -> jnp.ndarray:
+    """Lying face down (or up), low and nearly at rest, as a margin."""
+    cos_face = np.cos(np.deg2rad(max_face_angle_deg))
+    facing_up = -sensors.facing[2] if face_down else sensors.facing[2]
+    return soft_min((facing_up - cos_face) / (1 - cos_face),
+                    (max_height - sensors.pelvis_pos[2]) / 0.1,
+                    (max_speed - horizontal(sensors.com_vel)) / max_speed)
+
+
 def kneeling(sensors) -> jnp.ndarray:
     """On hands and knees, slow: the kneel that kneel-to-crouch starts from."""
     c = sensors.contacts
@@ -60,19 +70,14 @@ class ProneToKneel(PoseController):
         knees = model.pose({"shoulder": 23, "elbow": 79, "waist": 48, "hip": -111, "knee": 96,
                             "ankle": 45})
         kneel = poses.kneel_pose(model)
-        kp = model.per_joint({"waist": 300, "neck": 100, "head": 40, "shoulder": 120,
-                              "elbow": 90, "hip": 300, "knee": 250, "ankle": 60})
-        kd = model.per_joint({"waist": 30, "neck": 8, "head": 3, "shoulder": 10, "elbow": 8,
-                              "hip": 25, "knee": 20, "ankle": 5})
+        kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
+        kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
         self.fsm = PoseFSM([hands, push, knees, kneel], kp, kd, [0.4, 0.6, 0.8, 10.0],
                            blend=[0.3, 0.5, 0.6, 0.3])
 
     def pre(self, sensors, state):
         c = self.config
-        cos_face = np.cos(np.deg2rad(c.max_face_angle_deg))
-        return soft_min((-sensors.facing[2] - cos_face) / (1 - cos_face),
-                        (c.max_height - sensors.pelvis_pos[2]) / 0.1,
-                        (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed)
+        return lying_margin(sensors, True, c.max_face_angle_deg, c.max_height, c.max_speed)
 
     def post(self, sensors, state):
         return kneeling(sensors)

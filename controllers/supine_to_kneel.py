@@ -17,11 +17,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from controllers import poses
-from controllers.prone_to_kneel import kneeling
-from mjx_compose.controller import PoseController, PoseFSM, horizontal, soft_min
+from controllers.prone_to_kneel import kneeling, lying_margin
+from mjx_compose.controller import PoseController, PoseFSM
 
 
 @dataclass(frozen=True)
@@ -54,20 +53,15 @@ class SupineToKneel(PoseController):
                            "neck": -50, "ankle": 40})
         land = model.pose({"shoulder": 59, "elbow": 5, "waist": -45, "hip": -87, "knee": 156,
                            "neck": -39, "ankle": 40})
-        kp = model.per_joint({"waist": 300, "neck": 100, "head": 40, "shoulder": 120,
-                              "elbow": 90, "hip": 300, "knee": 300, "ankle": 60})
-        kd = model.per_joint({"waist": 30, "neck": 8, "head": 3, "shoulder": 10, "elbow": 8,
-                              "hip": 25, "knee": 25, "ankle": 5})
+        kp = model.per_joint(poses.GROUND_KP)
+        kd = model.per_joint(poses.GROUND_KD)
         durations = [0.4, 0.4, 0.4, 0.6, 10.0]
         self.fsm = PoseFSM([tuck, over, push, land, poses.kneel_pose(model)], kp, kd, durations,
                            blend=[0.28, 0.28, 0.28, 0.42, 0.3])
 
     def pre(self, sensors, state):
         c = self.config
-        cos_face = np.cos(np.deg2rad(c.max_face_angle_deg))
-        return soft_min((sensors.facing[2] - cos_face) / (1 - cos_face),
-                        (c.max_height - sensors.pelvis_pos[2]) / 0.1,
-                        (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed)
+        return lying_margin(sensors, False, c.max_face_angle_deg, c.max_height, c.max_speed)
 
     def post(self, sensors, state):
         return kneeling(sensors)
