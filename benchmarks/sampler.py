@@ -9,7 +9,8 @@ For each model, the balance controller labels the same perturbed starts three wa
       figure one step. Identical starts: the same nominal state and the same random
       perturbation (push and target offsets) per sample.
 It records steps/s and labelled samples/s, the ratio MJX / MuJoCo C, label agreement,
-and cold and warm (persistent-cache) start-up times in fresh processes.
+and cold and warm (cached) start-up times in fresh processes: seconds from the process's
+first line until the sampler is ready, and until its first 64 labels are back.
 
     python benchmarks/sampler.py [--n-planar 1024] [--n-skeleton 512] [--skip-startup]
 
@@ -17,6 +18,10 @@ Writes benchmarks/results/sampler.json and prints a table.
 """
 
 from __future__ import annotations
+
+import time
+
+PROCESS_START = time.perf_counter()
 
 import argparse
 import json
@@ -26,7 +31,6 @@ import platform
 import subprocess
 import sys
 import tempfile
-import time
 
 import mjx_compose  # noqa: F401  (sets up JAX first)
 import jax
@@ -155,13 +159,15 @@ class CPeer:
         return outcome, work, wall
 
 
-def startup_probe(model_name: str) -> float:
-    """Seconds from a fresh process's start to its first labelled chunk."""
-    start = time.perf_counter()
+def startup_probe(model_name: str) -> str:
+    """Seconds from a fresh process's first line (imports included) until its sampler is
+    compiled and ready, and until its first labelled chunk of 64 samples is back."""
     model = mjx_compose.load_model(model_name)
-    ctrl = make_controller(model_name, "balance")
-    Sampler(model, ctrl, 64).run(np.arange(64), CONFIG, SEED)
-    return time.perf_counter() - start
+    sampler = Sampler(model, make_controller(model_name, "balance"), 64)
+    sampler.prepare()
+    ready = time.perf_counter() - PROCESS_START
+    sampler.run(np.arange(64), CONFIG, SEED)
+    return f"{ready} {time.perf_counter() - PROCESS_START}"
 
 
 def startup_times(model_name: str) -> dict:
@@ -171,8 +177,10 @@ def startup_times(model_name: str) -> dict:
         for _ in range(2):
             out = subprocess.run([sys.executable, __file__, "--startup-probe", model_name],
                                  env=env, capture_output=True, text=True, check=True)
-            times.append(float(out.stdout.strip().splitlines()[-1]))
-    return {"cold_start_s": round(times[0], 2), "warm_start_s": round(times[1], 2)}
+            times.append([float(t) for t in out.stdout.strip().splitlines()[-1].split()])
+    (cold_ready, cold_chunk), (warm_ready, warm_chunk) = times
+    return {"cold_start_s": round(cold_ready, 2), "warm_start_s": round(warm_ready, 2),
+            "cold_first_chunk_s": round(cold_chunk, 2), "warm_first_chunk_s": round(warm_chunk, 2)}
 
 
 def rate(count, wall):

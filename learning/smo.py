@@ -2,8 +2,14 @@
 
 Solves  min_a 1/2 a^T Q a - e^T a,  0 <= a_i <= C_i,  y^T a = 0,  Q_ij = y_i y_j K_ij,
 the problem `sklearn.svm.SVC` (libsvm) solves, with the same stopping rule
-(maximal KKT violation m(a) - M(a) < tol) and the same bias. Kernel columns are
-computed on the fly (two per iteration), so memory is O(n d), never O(n^2).
+(maximal KKT violation m(a) - M(a) < tol) and the same bias.
+
+`solve` works on blocks (as GPU SVM solvers do): each outer step picks the `block`
+most violating variables, computes their kernel columns at once (one n x block
+matrix product instead of two columns per pair), runs pairwise SMO on that
+subproblem, then updates the full gradient with one matrix-vector product. Memory is
+O(n (d + block)), never O(n^2). `solve_pairwise` is the plain one-pair-per-iteration
+SMO, kept as the reference the blocked solver is tested against.
 """
 
 from __future__ import annotations
@@ -45,12 +51,19 @@ def _masks(alpha, y, c):
 
 
 def _select(state: SMOState, y, c, params, x, diag):
-    up, low = _masks(state.alpha, y, c)
-    score = -y * state.grad
+    return _select_with(state.alpha, state.grad, y, c, lambda i: _column(params, x, i), diag)
+
+
+def _select_with(alpha, grad, y, c, column, diag, valid=None):
+    """libsvm's WSS 2: i maximizes the violation, j the second-order gain with i."""
+    up, low = _masks(alpha, y, c)
+    if valid is not None:
+        up, low = up & valid, low & valid
+    score = -y * grad
     i = jnp.argmax(jnp.where(up, score, -jnp.inf))
     m = score[i]
     big_m = jnp.min(jnp.where(low, score, jnp.inf))
-    k_i = _column(params, x, i)
+    k_i = column(i)
     b = m - score
     a = jnp.maximum(diag[i] + diag - 2.0 * k_i, TAU)
     candidates = low & (score < m)
@@ -110,8 +123,8 @@ def _rho(alpha, grad, y, c):
     return jnp.where(n_free > 0, mean_free, 0.5 * (ub + lb))
 
 
-def solve(params: KernelParams, x: jax.Array, y: jax.Array, c: jax.Array, tol: float,
-          max_iter: int) -> SMOResult:
+def solve_pairwise(params: KernelParams, x: jax.Array, y: jax.Array, c: jax.Array, tol: float,
+                   max_iter: int) -> SMOResult:
     """x (n, d) float32, y (n,) in {-1, +1}, c (n,) per-sample box bounds."""
     n = x.shape[0]
     diag = kernel_diagonal(params, x)
@@ -141,4 +154,81 @@ def solve(params: KernelParams, x: jax.Array, y: jax.Array, c: jax.Array, tol: f
                      state.gap)
 
 
-solve_jit = jax.jit(solve, static_argnums=(0,), static_argnames=("max_iter",))
+def _working_set(alpha, grad, y, c, block: int):
+    """The block/2 largest violators from each side (up: -y g large, low: -y g small);
+    slots without a candidate are marked invalid."""
+    up, low = _masks(alpha, y, c)
+    score = -y * grad
+    half = block // 2
+    up_score, up_index = jax.lax.top_k(jnp.where(up, score, -jnp.inf), half)
+    taken = jnp.zeros(alpha.shape, bool).at[up_index].set(up_score > -jnp.inf)
+    low_score, low_index = jax.lax.top_k(jnp.where(low & ~taken, -score, -jnp.inf), half)
+    index = jnp.concatenate([up_index, low_index])
+    valid = jnp.concatenate([up_score > -jnp.inf, low_score > -jnp.inf])
+    return index, valid
+
+
+def _solve_block(alpha, grad, y, c, k_ww, valid, tol, max_inner):
+    """Pairwise SMO on the working set's subproblem (its own kernel block k_ww)."""
+    diag = jnp.diagonal(k_ww)
+    column = lambda i: k_ww[:, i]  # noqa: E731  (k_ww is symmetric)
+    *_, gap0 = _select_with(alpha, grad, y, c, column, diag, valid)
+    inner_tol = jnp.maximum(tol, 0.1 * gap0)
+
+    def cond(carry):
+        _, _, it, gap = carry
+        return (gap >= inner_tol) & (it < max_inner)
+
+    def body(carry):
+        alpha, grad, it, _ = carry
+        i, j, k_i, gap = _select_with(alpha, grad, y, c, column, diag, valid)
+
+        def step(_):
+            ni, nj = _pair_update(alpha, grad, y, c, i, j, diag[i], diag[j], k_i[j])
+            di, dj = ni - alpha[i], nj - alpha[j]
+            new_grad = grad + y * (y[i] * k_i * di + y[j] * k_ww[:, j] * dj)
+            return alpha.at[i].set(ni).at[j].set(nj), new_grad
+
+        alpha, grad = jax.lax.cond(gap >= inner_tol, step, lambda _: (alpha, grad), None)
+        return alpha, grad, it + 1, gap
+
+    alpha, grad, it, _ = jax.lax.while_loop(cond, body, (alpha, grad, jnp.int32(0), gap0))
+    return alpha, it
+
+
+def solve(params: KernelParams, x: jax.Array, y: jax.Array, c: jax.Array, tol: float,
+          max_iter: int, block: int = 256) -> SMOResult:
+    """Blocked SMO; x (n, d) float32, y (n,) in {-1, +1}, c (n,) per-sample box bounds.
+    `max_iter` bounds the total number of pair updates, as in `solve_pairwise`."""
+    n = x.shape[0]
+    block = max(2, min(block, n - n % 2))
+    init = SMOState(jnp.zeros(n, x.dtype), -jnp.ones(n, x.dtype), jnp.int32(0),
+                    jnp.asarray(jnp.inf, x.dtype))
+
+    def gap_of(alpha, grad):
+        up, low = _masks(alpha, y, c)
+        score = -y * grad
+        return jnp.max(jnp.where(up, score, -jnp.inf)) - jnp.min(jnp.where(low, score, jnp.inf))
+
+    def cond(state):
+        return (state.gap >= tol) & (state.iteration < max_iter)
+
+    def body(state):
+        index, valid = _working_set(state.alpha, state.grad, y, c, block)
+        k_w = kernel_matrix(params, x, x[index])  # (n, block)
+        k_ww = k_w[index]
+        a_w, inner = _solve_block(state.alpha[index], state.grad[index], y[index], c[index],
+                                  k_ww, valid, tol, 10 * block)
+        delta = jnp.where(valid, a_w - state.alpha[index], 0.0)
+        alpha = state.alpha.at[index].add(delta)
+        grad = state.grad + y * (k_w @ (y[index] * delta))
+        return SMOState(alpha, grad, state.iteration + jnp.maximum(inner, 1), gap_of(alpha, grad))
+
+    first = init._replace(gap=gap_of(init.alpha, init.grad))
+    state = jax.lax.while_loop(cond, body, first)
+    return SMOResult(state.alpha, _rho(state.alpha, state.grad, y, c), state.iteration,
+                     state.gap)
+
+
+solve_jit = jax.jit(solve, static_argnums=(0,), static_argnames=("max_iter", "block"))
+solve_pairwise_jit = jax.jit(solve_pairwise, static_argnums=(0,), static_argnames=("max_iter",))

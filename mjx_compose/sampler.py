@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mjx_compose import physics, sensors as sensing
+from mjx_compose import physics, program_cache, sensors as sensing
 from mjx_compose.controller import Controller
 from mjx_compose.errors import UserError
 from mjx_compose.model import Model
@@ -175,7 +175,8 @@ class Sampler:
         self.batch_size = -(-chunk_size // len(self.devices)) * len(self.devices)
         self.lanes = min(lanes_per_device, self.batch_size // len(self.devices))
         self.nominal = tuple(np.asarray(a, np.float32) for a in nominal)
-        self._run = self._compile()
+        self._jitted = self._compile()
+        self._compiled = None
 
     # -- the per-device program -------------------------------------------------
     def _nominal(self):
@@ -275,7 +276,24 @@ class Sampler:
         replicated = Params(*([PartitionSpec()] * len(Params._fields)))
         mapped = jax.shard_map(self._local_batch, mesh=self.mesh, in_specs=(spec, replicated),
                                out_specs=(spec, spec, spec, spec), check_vma=False)
-        return jax.jit(mapped)
+        return jax.jit(lambda index, *params: mapped(index, Params(*params)))
+
+    def prepare(self):
+        """The compiled program: traced, or loaded from the program cache on a warm start."""
+        if self._compiled is None:
+            batch = NamedSharding(self.mesh, PartitionSpec("batch"))
+            replicated = NamedSharding(self.mesh, PartitionSpec())
+            params = Params.of(default_config(), 0, self.model.dt)
+            specs = [jax.ShapeDtypeStruct((self.batch_size,), np.int32, sharding=batch)]
+            specs += [jax.ShapeDtypeStruct((), p.dtype, sharding=replicated) for p in params]
+            self._compiled = program_cache.load_or_export(self._jitted, specs, self._program_key())
+        return self._compiled
+
+    def _program_key(self) -> str:
+        return program_cache.program_key(
+            "sampler", self.devices, model=self.model.xml_sha256,
+            controller=(type(self.controller).__name__, repr(self.controller.config)),
+            batch_size=self.batch_size, lanes=self.lanes)
 
     def run(self, indices: np.ndarray, config: SamplerConfig, seed: int) -> Batch:
         """Samples the given global indices (at most one chunk). The chunk is padded with
@@ -294,7 +312,8 @@ class Sampler:
         sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
         global_index = jax.make_array_from_callback(padded.shape, sharding,
                                                     lambda idx: padded[idx])
-        x, outcome, steps, force = self._run(global_index, Params.of(config, seed, self.model.dt))
+        params = Params.of(config, seed, self.model.dt)
+        x, outcome, steps, force = self.prepare()(global_index, *params)
         x, outcome, steps, force = (_gather(a)[positions] for a in (x, outcome, steps, force))
         return Batch(indices, x.astype(np.float32), outcome.astype(np.int8),
                      steps.astype(np.int32), force.astype(np.float32))

@@ -37,6 +37,35 @@ def test_exact_solver_agrees_with_svc(kernel, data):
     np.testing.assert_allclose(ours.intercept_, ref.intercept_, atol=0.05)
 
 
+@pytest.mark.parametrize("block", [4, 64])
+def test_blocked_smo_reaches_the_pairwise_solution(block):
+    """Blocked working sets change the path, not the optimum: same dual objective,
+    same support set up to a few borderline points, same bias."""
+    import jax.numpy as jnp
+
+    from learning import smo
+    from learning.kernels import KernelParams, kernel_matrix
+
+    x_train, _, y_train, _ = moons()
+    x = jnp.asarray(x_train, jnp.float32)
+    y = jnp.asarray(np.where(y_train == 1, 1.0, -1.0), jnp.float32)
+    c = jnp.full(len(x), 1.0, jnp.float32)
+    params = KernelParams("rbf", 0.5)
+    pair = smo.solve_pairwise_jit(params, x, y, c, jnp.float32(1e-3), max_iter=100000)
+    blocked = smo.solve_jit(params, x, y, c, jnp.float32(1e-3), max_iter=100000, block=block)
+    q = np.asarray(kernel_matrix(params, x, x)) * np.outer(y, y)
+
+    def dual(alpha):
+        alpha = np.asarray(alpha, np.float64)
+        return 0.5 * alpha @ q @ alpha - alpha.sum()
+
+    assert float(blocked.gap) < 1e-3 and float(pair.gap) < 1e-3
+    assert dual(blocked.alpha) == pytest.approx(dual(pair.alpha), rel=1e-3)
+    support = lambda r: set(np.flatnonzero(np.asarray(r.alpha) > 0))  # noqa: E731
+    assert len(support(blocked) ^ support(pair)) <= 3
+    assert float(blocked.rho) == pytest.approx(float(pair.rho), abs=0.02)
+
+
 def test_class_weights_shift_the_boundary_like_svc():
     x_train, x_test, y_train, _ = moons()
     weights = {0: 1.0, 1: 5.0}

@@ -1,0 +1,97 @@
+"""Traced programs kept on disk, so a warm start skips tracing and lowering.
+
+JAX's persistent compilation cache is keyed by a program's lowered HLO, so every new
+process still traces and lowers the MJX step before it can look the compiled program up
+(about 5 s for the planar sampler, more for the skeleton). This cache stores the traced
+program itself (`jax.export`, StableHLO), keyed by what determines it: the program's
+name and parameters, a digest of this project's source, library versions and the
+devices. A hit deserializes it and only lowers a thin wrapper, whose compiled form JAX's
+compilation cache then supplies; a miss or an unreadable entry traces as usual and
+rewrites the entry. Entries live in `<cache dir>/programs` (`_jax_setup.cache_dir`; an
+empty `MJX_COMPOSE_CACHE_DIR` turns both caches off).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import pathlib
+from collections.abc import Callable, Sequence
+
+import jax
+import mujoco
+
+from mjx_compose import _jax_setup
+
+_SOURCE_PACKAGES = ("mjx_compose", "controllers")
+
+
+@functools.cache
+def source_digest() -> str:
+    """sha256 over this project's Python source, so a changed controller misses."""
+    digest = hashlib.sha256()
+    for package in _SOURCE_PACKAGES:
+        folder = pathlib.Path(__import__(package).__file__).parent
+        for path in sorted(folder.rglob("*.py")):
+            digest.update(str(path.relative_to(folder)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def program_key(name: str, devices: Sequence, **parts) -> str:
+    import jaxlib
+
+    identity = dict(parts, program=name, source=source_digest(), jax=jax.__version__,
+                    jaxlib=jaxlib.__version__, mujoco=mujoco.__version__,
+                    devices=[(d.platform, d.device_kind, d.id) for d in devices])
+    text = json.dumps(identity, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def _folder() -> pathlib.Path | None:
+    root = _jax_setup.cache_dir()
+    if root is None or jax.process_count() > 1:
+        return None
+    return pathlib.Path(root) / "programs"
+
+
+def _initialize_cpu_kernels() -> None:
+    # jaxlib binds its LAPACK kernels to scipy's on the first lowering that needs them;
+    # an executable loaded without any lowering would call null pointers (segfault).
+    try:
+        from jaxlib import lapack
+
+        lapack._lapack.initialize()
+    except (ImportError, AttributeError):
+        pass
+
+
+def load_or_export(jitted, specs: Sequence[jax.ShapeDtypeStruct], key: str) -> Callable:
+    """`jitted` (flat arrays in, a flat tuple out) compiled for arguments shaped and
+    sharded as `specs`, traced once per `key` on this machine."""
+    folder = _folder()
+    path = folder / f"{key}.jax-exported" if folder else None
+    exported = None
+    if path is not None and path.exists():
+        try:
+            _initialize_cpu_kernels()
+            exported = jax.export.deserialize(bytearray(path.read_bytes()))
+        except Exception:  # noqa: BLE001  - a stale or damaged entry: trace afresh
+            exported = None
+    if exported is None:
+        exported = jax.export.export(jitted)(*specs)
+        if path is not None:
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                _write_atomic(path, exported.serialize())
+            except OSError:
+                pass  # a cache that cannot be written only costs the next start its tracing
+    return jax.jit(exported.call).lower(*specs).compile()
+
+
+def _write_atomic(path: pathlib.Path, payload: bytes) -> None:
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    temporary.write_bytes(payload)
+    os.replace(temporary, path)
