@@ -40,7 +40,7 @@ class KernelSVM(ClassifierMixin, BaseEstimator):
     """
 
     def __init__(self, C=1.0, kernel="rbf", degree=3, gamma="scale", coef0=0.0, tol=1e-3,
-                 class_weight=None, max_iter=-1, solver="auto", n_components=1000,
+                 class_weight=None, max_iter=-1, solver="auto", n_components=700,
                  exact_max_samples=30000, random_state=None):
         self.C = C
         self.kernel = kernel
@@ -203,9 +203,10 @@ def _nystrom_features(params, x, landmarks, projection):
     return kernel_matrix(params, x, landmarks) @ projection
 
 
-def _linear_svm(phi, y, bounds, max_steps: int = 300):
-    """min 1/2 |w|^2 + sum_i C_i max(0, 1 - y_i (w.phi_i + b))^2 with L-BFGS (optax)."""
-    return _linear_svm_jit(phi, y, bounds, max_steps)
+def _linear_svm(phi, y, bounds, max_steps: int = 300, rtol: float = 1e-3):
+    """min 1/2 |w|^2 + sum_i C_i max(0, 1 - y_i (w.phi_i + b))^2 with L-BFGS (optax),
+    until the gradient norm falls below `rtol` times its starting value."""
+    return _linear_svm_jit(phi, y, bounds, max_steps, jnp.float32(rtol))
 
 
 def _squared_hinge_loss(params, phi, y, bounds):
@@ -214,19 +215,25 @@ def _squared_hinge_loss(params, phi, y, bounds):
     return 0.5 * jnp.dot(w, w) + jnp.sum(bounds * jnp.maximum(margin, 0.0) ** 2)
 
 
-def _linear_svm_impl(phi, y, bounds, max_steps):
+def _linear_svm_impl(phi, y, bounds, max_steps, rtol):
     opt = optax.lbfgs()
     params = (jnp.zeros(phi.shape[1], jnp.float32), jnp.zeros((), jnp.float32))
     value_and_grad = optax.value_and_grad_from_state(_squared_hinge_loss)
+    start_norm = optax.tree.norm(jax.grad(_squared_hinge_loss)(params, phi, y, bounds))
 
-    def step(carry, _):
-        params, state = carry
+    def step(carry):
+        params, state, it, _ = carry
         value, grad = value_and_grad(params, phi, y, bounds, state=state)
         updates, state = opt.update(grad, state, params, value=value, grad=grad,
                                     value_fn=_squared_hinge_loss, phi=phi, y=y, bounds=bounds)
-        return (optax.apply_updates(params, updates), state), value
+        return optax.apply_updates(params, updates), state, it + 1, optax.tree.norm(grad)
 
-    (params, _), _ = jax.lax.scan(step, (params, opt.init(params)), None, length=max_steps)
+    def running(carry):
+        _, _, it, grad_norm = carry
+        return (it < max_steps) & (grad_norm > rtol * start_norm)
+
+    carry = (params, opt.init(params), jnp.int32(0), start_norm)
+    params, _, _, _ = jax.lax.while_loop(running, step, carry)
     return params
 
 

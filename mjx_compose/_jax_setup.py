@@ -5,6 +5,10 @@
   to choose another count; an `XLA_FLAGS` that already names a count wins.
 * The persistent compilation cache is on, in `MJX_COMPOSE_CACHE_DIR`
   (default `~/.cache/mjx-compose/jax`); set it to an empty string to turn it off.
+* CPU computations run synchronously (`jax_cpu_enable_async_dispatch` off): our small
+  per-step programs (the supervisor's tick, a learned pre-condition's query) took
+  3-8x longer when handed to JAX's dispatch thread, and the large ones (a sampler
+  chunk, an SVM fit) are waited for at once anyway.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ def cache_dir() -> str | None:
 def configure_jax() -> None:
     import jax
 
+    jax.config.update("jax_cpu_enable_async_dispatch", False)
     folder = cache_dir()
     if folder:
         pathlib.Path(folder).mkdir(parents=True, exist_ok=True)
