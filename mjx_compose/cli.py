@@ -65,14 +65,27 @@ def _run_scenario(args) -> int:
     return 0
 
 
+def _start_distributed(args) -> None:
+    """jax.distributed.initialize. Gloo (the CPU collectives) greets on file descriptor 1,
+    which would corrupt `--json` output: from here on C++ writes to fd 1 land on stderr,
+    and Python's stdout keeps the real standard output."""
+    import os
+
+    import jax
+
+    sys.stdout.flush()
+    real_stdout = os.dup(1)
+    os.dup2(2, 1)
+    sys.stdout = os.fdopen(real_stdout, "w", buffering=1)
+    jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+
+
 def cmd_sample(args) -> int:
+    if args.coordinator:  # before anything creates a JAX array (some modules do on import)
+        _start_distributed(args)
     from mjx_compose import sample_job
     from mjx_compose.sampler import SamplerConfig
 
-    if args.coordinator:
-        import jax
-
-        jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     config = SamplerConfig(perturb_seconds=args.perturb_seconds, min_force=args.min_force,
                            max_force=args.max_force,
                            max_target_offset=args.max_offset, time_limit=args.time_limit,

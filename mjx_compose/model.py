@@ -13,6 +13,7 @@ import hashlib
 import importlib.resources
 from dataclasses import dataclass, field
 
+import jax
 import mujoco
 import numpy as np
 from mujoco import mjx
@@ -136,7 +137,8 @@ def load_model(name: str) -> Model:
     return Model(
         name=name,
         mj_model=mj_model,
-        mjx_model=mjx.put_model(mj_model),
+        # MJX's default, jax.devices()[0], belongs to process 0 under jax.distributed.
+        mjx_model=mjx.put_model(mj_model, device=jax.local_devices()[0]),
         xml_sha256=hashlib.sha256(xml.encode()).hexdigest(),
         dof_names=[names(mujoco.mjtObj.mjOBJ_JOINT, j) for j in mj_model.dof_jntid]
         if name == "planar" else _skeleton_dof_names(mj_model),

@@ -100,7 +100,7 @@ def control_step(model: Model, data: mjx.Data, command: Command,
 @functools.partial(jax.jit, static_argnums=0)
 def make_data(model: Model, qpos, qvel) -> mjx.Data:
     """MJX data at a given state, with positions, velocities and sensors computed."""
-    data = mjx.make_data(model.mjx_model)
+    data = mjx.make_data(model.mjx_model, device=jax.local_devices()[0])
     data = data.replace(qpos=jnp.asarray(qpos, jnp.float32), qvel=jnp.asarray(qvel, jnp.float32))
     return mjx.forward(model.mjx_model, data)
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from mjx_compose.model import CONTACT_PARTS, Model
 
-GRAVITY = jnp.array([0.0, 0.0, -9.81], jnp.float32)
+GRAVITY = np.array([0.0, 0.0, -9.81], np.float32)
 NO_SUPPORT_MARGIN = -1.0  # margin reported when no foot touches the ground
 CONTACT_DISTANCE = 0.005  # m: a geom this close to the floor touches it (the pairs' margin)
 

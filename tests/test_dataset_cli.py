@@ -73,6 +73,35 @@ def test_cli_dataset_equals_the_in_process_sampler(reference):
     np.testing.assert_array_equal(y, dataset.labels(batch.outcome)[batch.outcome != sampler.DIVERGED])
 
 
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_under_jax_distributed_give_the_one_process_dataset(reference, tmp_path):
+    """Two processes with one host device each (as two hosts would run it) split every
+    chunk between them; process 0 writes the same bits one process with two devices does."""
+    out = tmp_path / "distributed"
+    env = dict(__import__("os").environ, MJX_COMPOSE_HOST_DEVICES="1", XLA_FLAGS="")
+    coordinator = ["--coordinator", f"localhost:{_free_port()}", "--num-processes", "2"]
+    procs = [subprocess.Popen([sys.executable, "-m", "mjx_compose.cli", "sample", *SAMPLE_ARGS,
+                               "--out", str(out), "--json", *coordinator, "--process-id", str(rank)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+             for rank in (0, 1)]
+    outputs = [proc.communicate(timeout=600) for proc in procs]
+    assert [proc.returncode for proc in procs] == [0, 0], outputs[0][1][-2000:] + outputs[1][1][-2000:]
+    summary = json.loads(outputs[0][0])
+    assert summary["n"] == N and summary["n_success"] == reference[1]["n_success"]
+    assert len(dataset.read_meta(out)["devices"]) == 2
+    ref_x, ref_y, _ = dataset.load(reference[0])
+    x, y, _ = dataset.load(out)
+    np.testing.assert_array_equal(x, ref_x)
+    np.testing.assert_array_equal(y, ref_y)
+
+
 def test_rerun_of_a_complete_dataset_changes_nothing(reference):
     out, _ = reference
     before = digest(out)
