@@ -46,6 +46,23 @@ def kernel_matrix(params: KernelParams, a: jax.Array, b: jax.Array) -> jax.Array
     raise ValueError(f"unknown kernel {params.kind!r}; known: {', '.join(KERNELS)}")
 
 
+def kernel_row(params: KernelParams, points: jax.Array, x: jax.Array,
+               points_sq: jax.Array | None = None) -> jax.Array:
+    """K(point_j, x) for one feature vector x, as a matrix-vector product: XLA's CPU
+    backend turns the equivalent 1-row matrix product into a multiply-reduce that ran
+    several times slower. `points_sq` (sum of squares per point) may be precomputed."""
+    dot = points @ x
+    if params.kind == "linear":
+        return dot
+    if params.kind == "poly":
+        return (params.gamma * dot + params.coef0) ** params.degree
+    if params.kind == "rbf":
+        if points_sq is None:
+            points_sq = jnp.sum(points * points, 1)
+        return jnp.exp(-params.gamma * jnp.maximum(points_sq - 2.0 * dot + x @ x, 0.0))
+    raise ValueError(f"unknown kernel {params.kind!r}; known: {', '.join(KERNELS)}")
+
+
 def kernel_diagonal(params: KernelParams, a: jax.Array) -> jax.Array:
     sq = jnp.sum(a * a, 1)
     if params.kind == "linear":

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from learning.kernels import KERNELS, KernelParams, kernel_matrix
+from learning.kernels import KERNELS, KernelParams, kernel_matrix, kernel_row
 from mjx_compose.errors import UserError
 
 FORMAT = "mjx-compose-precondition/1"
@@ -53,12 +53,13 @@ class LearnedPrecondition:
         scale = jnp.asarray(self.feature_scale, jnp.float32)
         bias = jnp.float32(self.intercept - self.threshold)
         params = self.kernel
+        points_sq = jnp.asarray(np.sum(self.support_vectors.astype(np.float32) ** 2, 1))
 
         def margin(x):
             x = (jnp.asarray(x, jnp.float32) - mean) / scale
-            single = x.ndim == 1
-            out = kernel_matrix(params, jnp.atleast_2d(x), points) @ coef + bias
-            return out[0] if single else out
+            if x.ndim == 1:
+                return kernel_row(params, points, x, points_sq) @ coef + bias
+            return kernel_matrix(params, x, points) @ coef + bias
 
         return margin
 

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from learning.kernels import KernelParams, kernel_diagonal, kernel_matrix
 
 TAU = 1e-12
+INNER_FRACTION = 0.1  # a block is solved until its violation falls to this fraction
 
 
 class SMOState(NamedTuple):
@@ -71,7 +72,7 @@ def _select_with(alpha, grad, y, c, column, diag, valid=None):
     return i, j, k_i, m - big_m
 
 
-def _pair_update(alpha, grad, y, c, i, j, k_ii, k_jj, k_ij):
+def _pair_update(alpha, grad, y, c, i, j, k_ii, k_jj, k_ij, branch_free=False):
     """libsvm's analytic two-variable update with clipping to the box."""
     ai, aj, ci, cj = alpha[i], alpha[j], c[i], c[j]
     yi, yj = y[i], y[j]
@@ -105,6 +106,9 @@ def _pair_update(alpha, grad, y, c, i, j, k_ii, k_jj, k_ij):
         ni, nj = jnp.where(a4, 0.0, ni), jnp.where(a4, total, nj)
         return ni, nj
 
+    if branch_free:  # both branches, then select: cheaper than a cond inside a loop on CPU
+        (oi, oj), (si, sj) = opposite(), same()
+        return jnp.where(yi != yj, oi, si), jnp.where(yi != yj, oj, sj)
     ni, nj = jax.lax.cond(yi != yj, opposite, same)
     return ni, nj
 
@@ -173,7 +177,7 @@ def _solve_block(alpha, grad, y, c, k_ww, valid, tol, max_inner):
     diag = jnp.diagonal(k_ww)
     column = lambda i: k_ww[:, i]  # noqa: E731  (k_ww is symmetric)
     *_, gap0 = _select_with(alpha, grad, y, c, column, diag, valid)
-    inner_tol = jnp.maximum(tol, 0.1 * gap0)
+    inner_tol = jnp.maximum(tol, INNER_FRACTION * gap0)
 
     def cond(carry):
         _, _, it, gap = carry
@@ -182,15 +186,13 @@ def _solve_block(alpha, grad, y, c, k_ww, valid, tol, max_inner):
     def body(carry):
         alpha, grad, it, _ = carry
         i, j, k_i, gap = _select_with(alpha, grad, y, c, column, diag, valid)
-
-        def step(_):
-            ni, nj = _pair_update(alpha, grad, y, c, i, j, diag[i], diag[j], k_i[j])
-            di, dj = ni - alpha[i], nj - alpha[j]
-            new_grad = grad + y * (y[i] * k_i * di + y[j] * k_ww[:, j] * dj)
-            return alpha.at[i].set(ni).at[j].set(nj), new_grad
-
-        alpha, grad = jax.lax.cond(gap >= inner_tol, step, lambda _: (alpha, grad), None)
-        return alpha, grad, it + 1, gap
+        ni, nj = _pair_update(alpha, grad, y, c, i, j, diag[i], diag[j], k_i[j], branch_free=True)
+        moving = gap >= inner_tol  # converged: record the gap, change nothing
+        di = jnp.where(moving, ni - alpha[i], 0.0)
+        dj = jnp.where(moving, nj - alpha[j], 0.0)
+        grad = grad + y * (y[i] * k_i * di + y[j] * k_ww[:, j] * dj)
+        alpha = alpha.at[i].set(jnp.where(moving, ni, alpha[i]))
+        return alpha.at[j].set(jnp.where(moving, nj, alpha[j])), grad, it + 1, gap
 
     alpha, grad, it, _ = jax.lax.while_loop(cond, body, (alpha, grad, jnp.int32(0), gap0))
     return alpha, it

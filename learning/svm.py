@@ -24,7 +24,8 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from learning.kernels import KERNELS, KernelParams, kernel_matrix, resolve_gamma, tiled_kernel_apply
+from learning.kernels import (KERNELS, KernelParams, kernel_matrix, kernel_row, resolve_gamma,
+                              tiled_kernel_apply)
 from learning.smo import solve_jit
 
 SOLVERS = ("auto", "exact", "nystrom")
@@ -163,10 +164,9 @@ class KernelSVM(ClassifierMixin, BaseEstimator):
 
         def f(x):
             x = jnp.asarray(x, jnp.float32)
-            single = x.ndim == 1
-            k = kernel_matrix(params, jnp.atleast_2d(x), points)
-            out = k @ coef + bias
-            return out[0] if single else out
+            if x.ndim == 1:
+                return kernel_row(params, points, x) @ coef + bias
+            return kernel_matrix(params, x, points) @ coef + bias
 
         return f
 

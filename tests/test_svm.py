@@ -75,6 +75,15 @@ def test_class_weights_shift_the_boundary_like_svc():
     assert np.mean(ours.predict(x_test) == 1) > np.mean(KernelSVM().fit(x_train, y_train).predict(x_test) == 1)
 
 
+@pytest.mark.parametrize("kernel", ["linear", "poly", "rbf"])
+def test_single_state_decision_equals_the_batch_decision(kernel):
+    x_train, x_test, y_train, _ = moons()
+    clf = KernelSVM(kernel=kernel).fit(x_train, y_train)
+    f = jax.jit(clf.decision_fn())
+    single = np.array([float(f(x)) for x in x_test[:20]])
+    np.testing.assert_allclose(single, clf.decision_function(x_test[:20]), rtol=1e-4, atol=1e-4)
+
+
 # float32 kernels: refitting with repeated points matches removed-weight fits to ~1e-5,
 # not the check's rtol of 1e-7.
 EXPECTED_FAILURES = {"check_sample_weight_equivalence_on_dense_data"}
