@@ -39,6 +39,7 @@ from mjx_compose import physics, sensors as sensing
 from mjx_compose.controller import Controller
 from mjx_compose.errors import UserError
 from mjx_compose.model import Model
+from mjx_compose.sampler import feature_names, features
 
 MarginFn = Callable  # (sensors, state) -> margin (> 0: pre-conditions hold)
 
@@ -93,23 +94,23 @@ class TickOut(NamedTuple):
     contacts: np.ndarray  # (11,)
 
 
-def _pack(margins, ok, done, ctrl, qfrc, obs: sensing.Sensors) -> jax.Array:
+def _pack(margins, ok, done, ctrl, qfrc, obs: sensing.Sensors, features) -> jax.Array:
     parts = [margins, ok, done, ctrl, qfrc, obs.com_pos, obs.com_margin,
-             obs.support_vertices, obs.support_valid, jnp.stack(list(obs.contacts))]
+             obs.support_vertices, obs.support_valid, jnp.stack(list(obs.contacts)), features]
     return jnp.concatenate([jnp.ravel(jnp.asarray(p, jnp.float32)) for p in parts])
 
 
 @functools.cache
-def _slices(n: int, nu: int, nv: int) -> list[slice]:
-    sizes = [n, 1, 1, nu, nv, 3, 1, 24, 8, len(sensing.Contacts._fields)]
+def _slices(n: int, nu: int, nv: int, nx: int) -> list[slice]:
+    sizes = [n, 1, 1, nu, nv, 3, 1, 24, 8, len(sensing.Contacts._fields), nx]
     ends = np.cumsum(sizes)
     return [slice(int(e - s), int(e)) for s, e in zip(sizes, ends)]
 
 
-def _unpack(flat: np.ndarray, n: int, nu: int, nv: int) -> TickOut:
-    p = [flat[s] for s in _slices(n, nu, nv)]
-    return TickOut(p[0], bool(p[1][0]), bool(p[2][0]), p[3], p[4], p[5], float(p[6][0]),
-                   p[7].reshape(8, 3), p[8] > 0.5, p[9] > 0.5)
+def _unpack(flat: np.ndarray, n: int, nu: int, nv: int, nx: int) -> tuple[TickOut, np.ndarray]:
+    p = [flat[s] for s in _slices(n, nu, nv, nx)]
+    return TickOut(p[0].copy(), bool(p[1][0]), bool(p[2][0]), p[3], p[4], p[5], float(p[6][0]),
+                   p[7].reshape(8, 3), p[8] > 0.5, p[9] > 0.5), p[10]
 
 
 class Event(NamedTuple):
@@ -161,14 +162,17 @@ def learned_margin(model: Model, learned, domain_limit: float) -> MarginFn:
     """A learned pre-condition as a margin of (sensors, state): the SVM's decision value
     minus its operating threshold, and -1 outside the region the training data covered
     (an RBF machine far from every sample says nothing about the controller)."""
-    from mjx_compose.sampler import features
+    of_features = learned_feature_margin(learned, domain_limit)
+    return lambda obs, state: of_features(features(model, state, obs))
 
+
+def learned_feature_margin(learned, domain_limit: float):
+    """`learned_margin` as a function of the sampler's feature vector."""
     raw = learned.raw_margin_fn()
     mean = jnp.asarray(learned.feature_mean, jnp.float32)
     scale = jnp.asarray(learned.feature_scale, jnp.float32)
 
-    def margin(obs, state):
-        x = features(model, state, obs)
+    def margin(x):
         inside = jnp.all(jnp.abs((x - mean) / scale) < domain_limit)
         return jnp.where(inside, raw(x), -1.0)
 
@@ -199,9 +203,17 @@ class Supervisor:
         unknown = sorted(set(preconditions) - set(self.names))
         if unknown:
             raise UserError(f"learned pre-conditions for controllers not in this run: {unknown}")
-        self.margin_fns = [
-            learned_margin(model, preconditions[c.name], self.config.domain_limit)
-            if c.name in preconditions else manual_margin(c) for c in self.controllers]
+        # Learned margins run as a second small program on the tick's feature vector:
+        # compiled into the tick, XLA's fusion made two ~250-vector machines cost 120 us
+        # a step against 25 us on their own.
+        self.margin_fns = [None if c.name in preconditions else manual_margin(c)
+                           for c in self.controllers]
+        self.learned_slots = np.array([i for i, c in enumerate(self.controllers)
+                                       if c.name in preconditions], np.int64)
+        learned = [learned_feature_margin(preconditions[self.names[i]], self.config.domain_limit)
+                   for i in self.learned_slots]
+        self._learned = jax.jit(lambda x: jnp.stack([f(x) for f in learned])) if learned else None
+        self.n_features = len(feature_names(model))
         self.default_index = self.names.index("default")
         self.priorities = np.array([c.priority for c in self.controllers], np.float64)
         self.voluntary = np.array([c.voluntary for c in self.controllers])
@@ -214,7 +226,8 @@ class Supervisor:
         model = self.model
         obs = sensing.read(model, mj_state)
         state = physics.State(qpos, qvel, time)
-        margins = jnp.stack([jnp.asarray(f(obs, state), jnp.float32) for f in self.margin_fns])
+        margins = jnp.stack([jnp.float32(0.0) if f is None else jnp.asarray(f(obs, state), jnp.float32)
+                             for f in self.margin_fns])
         angles = physics.joint_angles(model, qpos)
 
         def branch(i):
@@ -235,7 +248,8 @@ class Supervisor:
         tau = physics.pd_torque(model, qpos, qvel, command)
         springs = physics.limit_spring_torque(model, qpos, qvel)
         qfrc = jnp.zeros_like(qvel).at[model.actuated_dofs].set(springs)
-        return _pack(margins, ok, done, tau, qfrc, obs), memories
+        x = features(model, state, obs) if self._learned is not None else jnp.zeros(0)
+        return _pack(margins, ok, done, tau, qfrc, obs, x), memories
 
     # -- running -----------------------------------------------------------------------
 
@@ -272,7 +286,11 @@ class Supervisor:
                                     np.int32(active), np.bool_(reset), self.memories,
                                     np.float32(d.time - self.activated_at))
         mj = self.model.mj_model
-        return _unpack(np.asarray(flat), len(self.names), mj.nu, mj.nv), memories
+        nx = self.n_features if self._learned is not None else 0
+        out, x = _unpack(np.asarray(flat), len(self.names), mj.nu, mj.nv, nx)
+        if self._learned is not None:
+            out.margins[self.learned_slots] = self._learned(x)
+        return out, memories
 
     def eligibility(self, margins: np.ndarray, time: float, exclude: int | None) -> np.ndarray:
         eligible = (margins > 0) & (self.barred_until <= time)
