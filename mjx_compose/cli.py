@@ -60,7 +60,8 @@ def _run_scenario(args) -> int:
     result, _ = scenarios.run_scenario(
         args.model, args.scenario, args.seed, 10.0 if args.seconds is None else args.seconds,
         commands, args.preconditions, args.push_force, args.push_direction, args.push_band,
-        args.rrd, progress=not args.json)
+        args.rrd, progress=not args.json, push_start=args.push_start,
+        push_duration=args.push_duration)
     _emit(args, result, scenarios.describe(result))
     return 0
 

@@ -84,8 +84,9 @@ def ended_balanced(record: Record) -> bool:
 def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float = 10.0,
                  commands: Sequence[UserCommand] = (), preconditions=None,
                  push_force: float | None = None, push_direction: float | None = None,
-                 push_band: str | None = None, rrd=None,
-                 progress: bool = False) -> tuple[dict, Record]:
+                 push_band: str | None = None, rrd=None, progress: bool = False,
+                 push_start: float = PUSH_START,
+                 push_duration: float = PUSH_DURATION) -> tuple[dict, Record]:
     from controllers import make_controller
     from controllers.registry import controller_names
 
@@ -107,9 +108,11 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         force, direction = random_push(model, seed, push_band)
         force = force if push_force is None else push_force
         direction = direction if push_direction is None else push_direction
-        if not (math.isfinite(force) and force >= 0):
-            raise UserError(f"--push-force must be a non-negative number, got {force}")
-        push = pelvis_push(model, force, direction)
+        for name, value in (("--push-force", force), ("--push-start", push_start),
+                            ("--push-duration", push_duration)):
+            if not (math.isfinite(value) and value >= 0):
+                raise UserError(f"{name} must be a non-negative number, got {value}")
+        push = pelvis_push(model, force, direction, push_start, push_duration)
     supervisor._call(supervisor.active, False)  # compile first: time the stepping only
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
@@ -121,6 +124,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     result = {
         "model": model_name, "scenario": scenario, "seed": seed,
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
+        "push_start_s": push_start, "push_duration_s": push_duration,
         "preconditions": {n: "learned" if n in learned else "manual" for n in names},
         "chain": record.chain(),
         "events": [e._asdict() for e in record.events],
@@ -136,13 +140,15 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     return result, record
 
 
-def pelvis_push(model: Model, force: float, direction: float):
-    """time -> pelvis force (3,): `force` N toward `direction_deg` during the scenario's push."""
+def pelvis_push(model: Model, force: float, direction: float, start: float = PUSH_START,
+                duration: float = PUSH_DURATION):
+    """time -> pelvis force (3,): `force` N toward `direction` (deg) from `start` for
+    `duration` seconds."""
     from mjx_compose.single import push_vector
 
     vector = push_vector(model, force, direction).astype(np.float64)
     zero = np.zeros(3)
-    return lambda t: vector if PUSH_START <= t < PUSH_START + PUSH_DURATION else zero
+    return lambda t: vector if start <= t < start + duration else zero
 
 
 def _progress(enabled: bool, seconds: float, model: Model):
@@ -158,8 +164,8 @@ def describe(result: dict) -> str:
     lines = [f"{result['model']} / {result['scenario']} (seed {result['seed']})"]
     if result["scenario"] == "push-recovery":
         lines[0] += (f": push {result['push_force_n']:.0f} N toward "
-                     f"{result['push_direction_deg']:.0f} deg for {PUSH_DURATION:.1f} s "
-                     f"at {PUSH_START:.1f} s")
+                     f"{result['push_direction_deg']:.0f} deg for "
+                     f"{result['push_duration_s']:.2f} s at {result['push_start_s']:.2f} s")
     manual = [n for n, kind in result["preconditions"].items() if kind == "manual"]
     learned = [n for n, kind in result["preconditions"].items() if kind == "learned"]
     if learned:

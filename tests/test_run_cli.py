@@ -20,11 +20,23 @@ def test_getup_prone_scenario_ends_balanced_and_writes_a_recording(tmp_path):
     assert result["rrd"] == str(rrd) and rrd.stat().st_size > 10_000
 
 
+def test_push_start_and_duration_are_honoured():
+    out = mjx_compose("run", "--scenario", "push-recovery", "--push-force", "300",
+                      "--push-start", "2.0", "--push-duration", "0.3", "--seconds", "3.5", "--json")
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert (result["push_start_s"], result["push_duration_s"]) == (2.0, 0.3)
+    chain = result["chain"]
+    assert chain[0]["controller"] == "balance"  # standing until the push comes
+    assert 2.0 < chain[1]["start"] < 3.5 and "fall" in [link["controller"] for link in chain]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--scenario", "cartwheel"], "unknown scenario 'cartwheel'"),
     (["--scenario", "push-recovery", "--command", "2.0:sit"], "unknown controller"),
     (["--scenario", "push-recovery", "--command", "soon:crouch"], "malformed command"),
     (["--scenario", "push-recovery", "--push-band", "huge"], "unknown push band"),
+    (["--scenario", "push-recovery", "--push-duration", "-1"], "--push-duration must be"),
     (["--scenario", "getup-prone", "--model", "skeleton"], "get-up repertoire"),
     (["--scenario", "push-recovery", "--preconditions", "no/such/folder"], "not a folder"),
 ])
