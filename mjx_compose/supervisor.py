@@ -13,9 +13,9 @@ Each step (`Supervisor.step`):
      bid again for `guard_cooldown` seconds.
 
 The controllers are the same objects the batched sampler runs. One jitted `tick` reads
-the sensors, evaluates every controller's pre-condition (manual, or learned by the SVM),
-and runs the active controller's `act`, `post` and `expected` through `lax.switch`, so a
-step costs one compiled call. Physics is MuJoCo C (`mj_step`), driven by the same PD
+the sensors, evaluates every manual pre-condition and runs the active controller's `act`,
+`post` and `expected` through `lax.switch`; learned pre-conditions (SVMs) are a second
+small compiled call on the features the tick returns, so a step costs one or two calls. Physics is MuJoCo C (`mj_step`), driven by the same PD
 servos and joint-limit springs as the MJX sampler (`physics.pd_torque`,
 `physics.limit_spring_torque`); both backends read identical sensors (`sensors.read`).
 
@@ -158,16 +158,10 @@ def manual_margin(controller: Controller) -> MarginFn:
     return controller.pre
 
 
-def learned_margin(model: Model, learned, domain_limit: float) -> MarginFn:
-    """A learned pre-condition as a margin of (sensors, state): the SVM's decision value
-    minus its operating threshold, and -1 outside the region the training data covered
-    (an RBF machine far from every sample says nothing about the controller)."""
-    of_features = learned_feature_margin(learned, domain_limit)
-    return lambda obs, state: of_features(features(model, state, obs))
-
-
 def learned_feature_margin(learned, domain_limit: float):
-    """`learned_margin` as a function of the sampler's feature vector."""
+    """A learned pre-condition as a margin of the sampler's feature vector: the SVM's
+    decision value minus its operating threshold, and -1 outside the region the training
+    data covered (an RBF machine far from every sample says nothing about the controller)."""
     raw = learned.raw_margin_fn()
     mean = jnp.asarray(learned.feature_mean, jnp.float32)
     scale = jnp.asarray(learned.feature_scale, jnp.float32)
@@ -226,8 +220,8 @@ class Supervisor:
         model = self.model
         obs = sensing.read(model, mj_state)
         state = physics.State(qpos, qvel, time)
-        margins = jnp.stack([jnp.float32(0.0) if f is None else jnp.asarray(f(obs, state), jnp.float32)
-                             for f in self.margin_fns])
+        margins = jnp.stack([jnp.asarray(0.0 if f is None else f(obs, state), jnp.float32)
+                             for f in self.margin_fns])  # learned slots: filled in by _call
         angles = physics.joint_angles(model, qpos)
 
         def branch(i):
