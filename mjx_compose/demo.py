@@ -34,8 +34,13 @@ def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
     for controller in DEMO_CONTROLLERS:
         data = out / "data" / controller
         say(f"[1/3] sampling {n} perturbed starts for {controller} -> {data}")
-        s = sample_job.run("planar", controller, n, seed, data, SamplerConfig(),
-                           progress=progress)
+        try:
+            s = sample_job.run("planar", controller, n, seed, data, SamplerConfig(),
+                               progress=progress)
+        except sample_job.DatasetMismatch as mismatch:  # the demo's own folder, out of date
+            say(f"      replacing it: {mismatch}")
+            s = sample_job.run("planar", controller, n, seed, data, SamplerConfig(),
+                               overwrite=True, progress=progress)
         summary["datasets"][controller] = {k: s[k] for k in ("n", "n_success", "n_failure",
                                                              "n_diverged", "wall_s")}
         say(f"      {s['n_success']} successes, {s['n_failure']} failures, "

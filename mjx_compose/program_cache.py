@@ -29,15 +29,20 @@ _SOURCE_PACKAGES = ("mjx_compose", "controllers")
 
 
 @functools.cache
-def source_digest() -> str:
-    """sha256 over this project's Python source, so a changed controller misses."""
+def package_digest(packages: tuple[str, ...]) -> str:
+    """sha256 over the Python source of these packages (file names and contents)."""
     digest = hashlib.sha256()
-    for package in _SOURCE_PACKAGES:
+    for package in packages:
         folder = pathlib.Path(__import__(package).__file__).parent
         for path in sorted(folder.rglob("*.py")):
-            digest.update(str(path.relative_to(folder)).encode())
+            digest.update(f"{package}/{path.relative_to(folder)}".encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def source_digest() -> str:
+    """sha256 over this project's simulation source, so a changed controller misses."""
+    return package_digest(_SOURCE_PACKAGES)
 
 
 def program_key(name: str, devices: Sequence, **parts) -> str:

@@ -18,14 +18,28 @@ from mjx_compose.sampler import DIVERGED, SUCCESS, SamplerConfig, feature_names,
 DEFAULT_CHUNK_TIMEOUT = 1800.0  # s; DESIGN.md records XLA runs that hung forever
 
 
+class DatasetMismatch(UserError):
+    """The output folder holds a dataset sampled with another identity (config, code...)."""
+
+
 class ChunkTimeout(RuntimeError):
     """A compiled chunk did not return in time (a hung XLA run)."""
 
 
 def _identity(meta: dict) -> dict:
-    keys = ("format", "model", "model_sha256", "controller", "seed", "n", "config",
-            "chunk_size", "feature_names")
+    keys = ("format", "model", "model_sha256", "controller", "controller_code", "seed", "n",
+            "config", "chunk_size", "feature_names")
     return {k: meta.get(k) for k in keys}
+
+
+def controller_code(controller) -> dict:
+    """What the labels depend on besides the model and the sampler's config: the
+    controller's class and parameters and the source of the `controllers` package, so a
+    dataset sampled before a controller changed is never resumed with the new one."""
+    from mjx_compose.program_cache import package_digest
+
+    return {"class": type(controller).__name__, "config": repr(controller.config),
+            "controllers_source_sha256": package_digest(("controllers",))}
 
 
 def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:
@@ -47,8 +61,8 @@ def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:
     old = dataset.read_meta(folder)
     if _identity(old) != _identity(meta):
         changed = [k for k, v in _identity(meta).items() if _identity(old)[k] != v]
-        raise UserError(f"{folder}: holds a dataset with a different {', '.join(changed)}; "
-                        f"use --overwrite to replace it or choose another --out")
+        raise DatasetMismatch(f"{folder}: holds a dataset with a different {', '.join(changed)}; "
+                              f"use --overwrite to replace it or choose another --out")
     done = 0
     while dataset.shard_path(folder, done).exists() and done < meta["n_shards"]:
         dataset.read_shard(folder, done, len(meta["feature_names"]))  # whole, or an error
@@ -82,7 +96,8 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     n_shards = -(-n // config.chunk_size)
     meta = {
         "format": dataset.FORMAT, "model": model_name, "model_sha256": model.xml_sha256,
-        "controller": controller_name, "seed": seed, "n": n,
+        "controller": controller_name, "controller_code": controller_code(controller),
+        "seed": seed, "n": n,
         "feature_names": feature_names(model), "config": config.to_dict(),
         "chunk_size": config.chunk_size, "n_shards": n_shards, "complete": False,
         "n_success": 0, "n_failure": 0, "n_diverged": 0,

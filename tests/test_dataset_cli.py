@@ -184,6 +184,21 @@ def test_other_config_in_the_same_folder_is_refused_unless_overwrite(reference, 
     assert digest(folder) == before
 
 
+def test_dataset_sampled_by_other_controller_code_is_not_resumed(reference, tmp_path):
+    """A folder sampled before a controller changed (here: its recorded source digest
+    differs) is refused, complete or not, rather than resumed or reported complete."""
+    folder = tmp_path / "stale"
+    shutil.copytree(reference[0], folder)
+    meta = json.loads((folder / "meta.json").read_text())
+    meta["controller_code"]["controllers_source_sha256"] = "0" * 64
+    (folder / "meta.json").write_text(json.dumps(meta))
+    before = digest(folder)
+    result = cli("sample", *SAMPLE_ARGS, "--out", str(folder))
+    assert result.returncode == 2 and "different controller_code" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert digest(folder) == before
+
+
 @pytest.mark.parametrize("args", [
     ("--model", "nosuch", "--controller", "balance", "--n", "10"),
     ("--model", "planar", "--controller", "nosuch", "--n", "10"),
