@@ -222,7 +222,9 @@ def solve(params: KernelParams, x: jax.Array, y: jax.Array, c: jax.Array, tol: f
         a_w, inner = _solve_block(state.alpha[index], state.grad[index], y[index], c[index],
                                   k_ww, valid, tol, 10 * block)
         delta = jnp.where(valid, a_w - state.alpha[index], 0.0)
-        alpha = state.alpha.at[index].add(delta)
+        # Set, not add: a multiplier clipped to 0 or C must stay exactly there. Invalid
+        # slots may repeat a valid index, so they write nowhere.
+        alpha = state.alpha.at[jnp.where(valid, index, n)].set(a_w, mode="drop")
         grad = state.grad + y * (k_w @ (y[index] * delta))
         return SMOState(alpha, grad, state.iteration + jnp.maximum(inner, 1), gap_of(alpha, grad))
 
