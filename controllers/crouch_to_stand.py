@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 
 from controllers import poses
-from mjx_compose.controller import (PoseController, PoseFSM, both_feet_down, horizontal,
-                                    sign_margin, soft_min, upright_margin)
-from mjx_compose.sensors import feet_margin, support_centre
+from mjx_compose.controller import (PoseController, PoseFSM, ankle_com_offset, both_feet_down,
+                                    horizontal, sign_margin, soft_min, upright_margin)
+from mjx_compose.sensors import feet_margin
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class CrouchToStandConfig:
     max_tilt_deg: float = 60.0
     max_speed: float = 0.5
     stand_height: float = 1.0
-    rise_seconds: float = 1.4
+    rise_seconds: float = 1.0
     time_limit: float = 4.0
     ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
     ankle_velocity_gain: float = 0.3
@@ -86,9 +86,7 @@ class CrouchToStand(PoseController):
 
     def adjust(self, command, sensors, state, memory):
         c = self.config
-        error = sensors.com_pos[0] - support_centre(sensors)[0] - c.com_ahead
-        offset = jnp.clip(c.ankle_com_gain * error + c.ankle_velocity_gain * sensors.com_vel[0],
-                          -0.3, 0.3)
+        offset = ankle_com_offset(sensors, c.ankle_com_gain, c.ankle_velocity_gain, c.com_ahead)
         return command._replace(target=command.target.at[self._ankles].add(offset))
 
     def nominal_state(self, model=None):

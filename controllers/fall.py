@@ -12,7 +12,8 @@ Pre-conditions: not balanced (COM ground projection `min_outside` m outside the 
   or the pelvis tilted past `min_tilt_deg`), pelvis higher than `min_height` (still
   falling), vertical COM speed under `max_fall_speed`, hips and hands not on the ground.
 Post-conditions: down and stopped: hands, knees, pelvis or torso on the ground and the COM
-  slower than `rest_speed`, or the head touches the ground.
+  slower than `rest_speed` (after a backward fall, also lying: pelvis and trunk within
+  `lie_angle_deg` of face up), or the head touches the ground.
 Expected performance: the fall keeps its direction (the trunk does not pitch back past
   vertical against it) and ground contact comes within `contact_time` seconds.
 Nominal state: standing at the equilibrium lean, tipping forward at 0.6 m/s (a push).
@@ -41,6 +42,8 @@ class FallConfig:
     max_fall_speed: float = 2.5  # m/s
     rest_speed: float = 0.3
     contact_time: float = 3.0
+    lie_angle_deg: float = 35.0
+    seated_height: float = 0.4  # m, pelvis
     nominal_speed: float = 0.6
     # Falling forward: the arms reach `forward_reach_deg` ahead of straight down (in the
     # world, whatever the trunk's pitch), so the hands meet the ground first.
@@ -60,6 +63,7 @@ def default_config() -> FallConfig:
 class FallMemory(NamedTuple):
     direction: jax.Array  # +1 forward, -1 backward, 0 not yet read
     elapsed: jax.Array
+    seated: jax.Array  # the pelvis has come down to `seated_height`
 
 
 class Fall(Controller):
@@ -80,7 +84,9 @@ class Fall(Controller):
         self._waist = model.flexion_indices("waist")[0]
         backward = model.pose({"shoulder": -60, "elbow": 10, "waist": 40, "neck": 50,
                                "hip": -80, "knee": 80})
-        self._poses = jnp.asarray(np.stack([backward, forward]), jnp.float32)
+        lie_back = model.pose({"shoulder": 90, "elbow": 30, "waist": -45, "neck": 50,
+                               "hip": -10, "knee": 20})
+        self._poses = jnp.asarray(np.stack([backward, forward, lie_back]), jnp.float32)
         self._kp = jnp.asarray(model.per_joint({"waist": 200, "neck": 100, "head": 40,
                                                 "shoulder": c.shoulder_kp, "elbow": 70, "hip": 200,
                                                 "knee": 150, "ankle": 60}))
@@ -89,7 +95,8 @@ class Fall(Controller):
                                                 "knee": 15, "ankle": 5}))
 
     def init_memory(self, joint_angles=None):
-        return FallMemory(jnp.zeros((), jnp.float32), jnp.zeros((), jnp.float32))
+        zero = jnp.zeros((), jnp.float32)
+        return FallMemory(zero, zero, jnp.zeros((), bool))
 
     def _heading(self, sensors) -> jax.Array:
         ahead = sensors.com_pos[0] - support_centre(sensors)[0] + 0.3 * sensors.com_vel[0]
@@ -107,21 +114,32 @@ class Fall(Controller):
 
     def act(self, sensors, state, memory, t):
         direction = jnp.where(memory.direction == 0.0, self._heading(sensors), memory.direction)
-        trunk_pitch = jnp.arctan2(sensors.up[0], sensors.up[2]) + state.qpos[
-            self.model.actuated_qpos[self._waist]]
-        reach = trunk_pitch + np.deg2rad(self.config.forward_reach_deg)
+        reach = self._trunk_pitch(sensors, state) + np.deg2rad(self.config.forward_reach_deg)
         forward = self._poses[1].at[self._shoulders].set(jnp.clip(reach, 0.0, 2.6))
-        target = jnp.where(direction > 0, forward, self._poses[0])
+        seated = memory.seated | (sensors.pelvis_pos[2] < self.config.seated_height)
+        backward = jnp.where(seated, self._poses[2], self._poses[0])
+        target = jnp.where(direction > 0, forward, backward)
         command = Command(target, self._kp, self._kd, jnp.zeros_like(target))
-        return command, FallMemory(direction, memory.elapsed + self.model.dt)
+        return command, FallMemory(direction, memory.elapsed + self.model.dt, seated)
+
+    def _trunk_pitch(self, sensors, state):
+        return jnp.arctan2(sensors.up[0], sensors.up[2]) + state.qpos[
+            self.model.actuated_qpos[self._waist]]
 
     def _landed(self, sensors):
         c = sensors.contacts
         return c.hand_l | c.hand_r | c.knee_l | c.knee_r | c.pelvis | c.torso | c.head
 
     def post(self, sensors, state):
-        return (self._landed(sensors) & (jnp.linalg.norm(sensors.com_vel) < self.config.rest_speed)
-                ) | sensors.contacts.head
+        c = self.config
+        # Backward falls are over once lying face up: pelvis (its x axis is `facing`) and
+        # trunk both within `lie_angle_deg` of it; sitting folded forward is not over.
+        trunk_pitch = self._trunk_pitch(sensors, state)
+        lying_back = ((sensors.facing[2] > np.cos(np.deg2rad(c.lie_angle_deg)))
+                      & (trunk_pitch < -np.deg2rad(90.0 - c.lie_angle_deg)))
+        forward = sensors.up[0] > 0.0
+        return (self._landed(sensors) & (jnp.linalg.norm(sensors.com_vel) < c.rest_speed)
+                & (forward | lying_back)) | sensors.contacts.head
 
     def expected(self, sensors, state, memory):
         # The trunk's forward lean (pelvis up vector's x) must not reverse the fall.

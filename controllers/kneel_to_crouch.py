@@ -2,14 +2,18 @@
 
 Phases: the toes tuck under; the hips and knees flex fully so the pelvis sits back over
 the heels while the arms push; the knees lift and the ankles dorsiflex onto flat feet;
-then the squat of `poses.crouch_pose` is held. (The angles were found by a random search
-in MuJoCo C from two kneeling states, `poses.kneel_state` and where prone-to-kneel ends.)
+then the squat of `poses.crouch_pose` is held. Once the feet are flat (the last two
+phases) the ankles keep the centre of mass over them (crouch-to-stand's feedback), so the
+squat settles instead of sitting back. (The angles and timings were found by a random
+search through this controller, run by the supervisor, from the kneeling states that
+prone-to-kneel and supine-to-kneel end in after push-recovery falls.)
 
 Pre-conditions: kneeling (`prone_to_kneel.kneeling`: a knee and a hand down, pelvis
   0.4-0.7 m high and pitched 45-85 degrees forward, nearly at rest).
 Post-conditions (`squatting`): both feet down, COM inside their support by 1 cm, no
-  knee, pelvis or torso on the ground (hands may touch), pelvis between 0.3 and 0.8 m,
-  COM slower than 0.3 m/s.
+  knee, pelvis or torso on the ground (hands may touch), pelvis between `min_squat_height`
+  and 0.8 m, COM slower than `settled_speed` (a squat crouch-to-stand can rise from: one
+  lower or still moving back made it hop off its feet).
 Expected performance: the head and torso stay off the ground, the figure does not roll
   onto its back, and the squat comes within `time_limit` seconds.
 Nominal state: `poses.kneel_state`, on hands and knees at rest.
@@ -23,24 +27,30 @@ import jax.numpy as jnp
 
 from controllers import poses
 from controllers.prone_to_kneel import kneeling
-from mjx_compose.controller import PoseController, PoseFSM, both_feet_down, sign_margin
+from mjx_compose.controller import (PoseController, PoseFSM, ankle_com_offset, both_feet_down,
+                                    sign_margin)
 
 
 @dataclass(frozen=True)
 class KneelToCrouchConfig:
     time_limit: float = 3.5
+    min_squat_height: float = 0.38  # m, pelvis
+    settled_speed: float = 0.2  # m/s
+    ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
+    ankle_velocity_gain: float = 0.3
+    com_ahead: float = 0.03  # m
 
 
 def default_config() -> KneelToCrouchConfig:
     return KneelToCrouchConfig()
 
 
-def squatting(sensors) -> jnp.ndarray:
+def squatting(sensors, min_height: float = 0.38, max_speed: float = 0.2) -> jnp.ndarray:
     c = sensors.contacts
     h = sensors.pelvis_pos[2]
     off_ground = ~(c.knee_l | c.knee_r | c.pelvis | c.torso)
-    return (both_feet_down(sensors) & (sensors.com_margin > 0.01) & off_ground & (h > 0.3)
-            & (h < 0.8) & (jnp.linalg.norm(sensors.com_vel[:2]) < 0.3))
+    return (both_feet_down(sensors) & (sensors.com_margin > 0.01) & off_ground
+            & (h > min_height) & (h < 0.8) & (jnp.linalg.norm(sensors.com_vel[:2]) < max_speed))
 
 
 class KneelToCrouch(PoseController):
@@ -53,22 +63,30 @@ class KneelToCrouch(PoseController):
 
     def __init__(self, model, config=None):
         super().__init__(model, config)
-        tuck = model.pose({"hip": -95, "knee": 56, "ankle": 33, "shoulder": 57, "elbow": 1,
-                           "waist": 3})
-        sit_back = model.pose({"hip": -165, "knee": 153, "ankle": -44, "shoulder": 104,
-                               "elbow": 29, "waist": -14})
-        squat = model.pose({"hip": -151, "knee": 156, "ankle": -45, "shoulder": 16, "elbow": 48,
-                            "waist": -5})
+        tuck = model.pose({"hip": -89.6, "knee": 73.5, "ankle": 27.4, "shoulder": 58.2,
+                           "elbow": 6.0, "waist": 17.9})
+        sit_back = model.pose({"hip": -157.9, "knee": 150.1, "ankle": -45.0, "shoulder": 107.9,
+                               "elbow": 16.7, "waist": -14.3})
+        squat = model.pose({"hip": -135.8, "knee": 162.0, "ankle": -45.0, "shoulder": 17.5,
+                            "elbow": 50.1, "waist": -14.4})
         kp = model.per_joint(dict(poses.GROUND_KP, ankle=150))
         kd = model.per_joint(dict(poses.GROUND_KD, ankle=12))
         self.fsm = PoseFSM([tuck, sit_back, squat, poses.crouch_pose(model)], kp, kd,
-                           [0.3, 0.6, 0.5, 10.0], blend=[0.25, 0.5, 0.4, 0.4])
+                           [0.345, 0.625, 0.368, 10.0], blend=[0.27, 0.332, 0.412, 0.4])
+        self._ankles = jnp.asarray(model.flexion_indices("ankle"))
 
     def pre(self, sensors, state):
         return sign_margin(kneeling(sensors))
 
     def post(self, sensors, state):
-        return squatting(sensors)
+        return squatting(sensors, self.config.min_squat_height, self.config.settled_speed)
+
+    def adjust(self, command, sensors, state, memory):
+        c = self.config
+        offset = ankle_com_offset(sensors, c.ankle_com_gain, c.ankle_velocity_gain, c.com_ahead)
+        feet_flat = memory.phase >= 2
+        return command._replace(target=jnp.where(
+            feet_flat, command.target.at[self._ankles].add(offset), command.target))
 
     def expected(self, sensors, state, memory):
         c = sensors.contacts

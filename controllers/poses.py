@@ -140,6 +140,8 @@ def lying_state(model: Model, face_down: bool) -> tuple[np.ndarray, np.ndarray]:
 
 
 def kneel_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """On hands and knees at rest, the pelvis pitched about 70 degrees forward (placed at
+    78 and settled), as prone-to-kneel leaves the figure."""
     angles = kneel_pose(model)
-    return settled_state(model, placed_qpos(model, angles, np.deg2rad(70)), angles,
+    return settled_state(model, placed_qpos(model, angles, np.deg2rad(78)), angles,
                          kp=400.0, kd=30.0)

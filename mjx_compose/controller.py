@@ -20,7 +20,7 @@ import numpy as np
 
 from mjx_compose.model import Model
 from mjx_compose.physics import Command, State, joint_angles
-from mjx_compose.sensors import Sensors
+from mjx_compose.sensors import Sensors, support_centre
 
 
 class Controller:
@@ -82,6 +82,14 @@ def horizontal(v: jax.Array) -> jax.Array:
 
 def both_feet_down(sensors: Sensors) -> jax.Array:
     return sensors.contacts.foot_l & sensors.contacts.foot_r
+
+
+def ankle_com_offset(sensors: Sensors, com_gain: float, velocity_gain: float, com_ahead: float,
+                     limit: float = 0.3) -> jax.Array:
+    """Ankle target offset (rad, planar) that keeps the COM `com_ahead` m in front of the
+    feet's centre: proportional to its offset from there and to its forward velocity."""
+    error = sensors.com_pos[0] - support_centre(sensors)[0] - com_ahead
+    return jnp.clip(com_gain * error + velocity_gain * sensors.com_vel[0], -limit, limit)
 
 
 def sign_margin(flag, scale: float = 1.0) -> jax.Array:

@@ -19,6 +19,8 @@ from mjx_compose.physics import Command
 from mjx_compose.sampler import feature_names
 from mjx_compose.supervisor import Supervisor, UserCommand, parse_command
 
+BACKWARD_PUSH_N = 350.0  # N for 0.2 s: the figure falls backward (balance cannot hold it)
+
 
 @pytest.fixture(scope="module")
 def planar():
@@ -185,6 +187,18 @@ def test_pushed_hard_forward_it_falls_gets_up_and_ends_balanced(planar, repertoi
     record = repertoire.run(10.0, pelvis_push(planar, 300.0, 0.0))
     chain = [link["controller"] for link in record.chain()]
     order = ["fall", "prone-to-kneel", "kneel-to-crouch", "crouch-to-stand"]
+    assert all(step in chain for step in order), chain
+    assert [chain.index(s) for s in order] == sorted(chain.index(s) for s in order)
+    assert chain[-1] == "balance" and ended_balanced(record)
+
+
+def test_pushed_hard_backward_it_lies_back_gets_up_and_ends_balanced(planar, repertoire):
+    from mjx_compose.scenarios import pelvis_push, ended_balanced
+
+    repertoire.reset(*poses.standing_state(planar))
+    record = repertoire.run(10.0, pelvis_push(planar, BACKWARD_PUSH_N, 180.0))
+    chain = [link["controller"] for link in record.chain()]
+    order = ["fall", "supine-to-kneel", "kneel-to-crouch", "crouch-to-stand"]
     assert all(step in chain for step in order), chain
     assert [chain.index(s) for s in order] == sorted(chain.index(s) for s in order)
     assert chain[-1] == "balance" and ended_balanced(record)
