@@ -20,20 +20,32 @@ def clopper_pearson_upper(failures: int, trials: int, confidence: float = 0.95) 
     return float(stats.beta.ppf(confidence, failures + 1, trials - failures))
 
 
-def choose_threshold(scores: np.ndarray, y: np.ndarray, target_precision: float = 0.98) -> float:
+def choose_threshold(scores: np.ndarray, y: np.ndarray, target_precision: float = 0.98,
+                     min_recall: float = 0.0) -> float:
     """The smallest threshold whose held-out precision reaches the target (predict success
-    when score > threshold); the largest score when none does (nothing is predicted)."""
+    when score > threshold). If that keeps fewer than `min_recall` of the successes (or no
+    threshold reaches the target), the largest threshold that keeps `min_recall` of them:
+    a pre-condition that almost never holds leaves its controller unused. With
+    `min_recall` 0 and no threshold reaching the target: the largest score (nothing is
+    predicted)."""
     order = np.argsort(-scores, kind="stable")
     s, positive = scores[order], (y[order] > 0)
+    if len(s) == 0:
+        return 0.0
     tp = np.cumsum(positive)
     predicted = np.arange(1, len(s) + 1)
     precision = tp / predicted
+    recall = tp / max(int(positive.sum()), 1)
     # Only cut between distinct scores.
     distinct = np.r_[s[1:] < s[:-1], True]
     ok = np.flatnonzero((precision >= target_precision) & distinct)
-    if len(ok) == 0:
-        return float(s[0]) if len(s) else 0.0
-    k = ok[-1]
+    enough = np.flatnonzero((recall >= min_recall) & distinct)
+    if len(ok) and recall[ok[-1]] >= min_recall:
+        k = ok[-1]
+    elif min_recall > 0 and len(enough):
+        k = enough[0]
+    else:
+        return float(s[0])
     below = s[k + 1] if k + 1 < len(s) else s[k] - 1.0
     return float(0.5 * (s[k] + below))
 

@@ -22,6 +22,8 @@ from mjx_compose import dataset
 from mjx_compose.errors import UserError
 
 BACKENDS = ("jax", "sklearn")
+# Thresholds keep at least this share of the held-out successes (see metrics.choose_threshold).
+MIN_RECALL = 0.5
 
 
 def _split(x, y, seed: int, with_test: bool):
@@ -67,7 +69,7 @@ def _load(path):
 
 
 def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_weight=None,
-          target_precision=0.98, seed=0, solver="auto") -> dict:
+          target_precision=0.98, seed=0, solver="auto", min_recall=MIN_RECALL) -> dict:
     x, y, meta = _load(data)
     (x_fit, y_fit), (x_val, y_val), _ = _split(x, y, seed, with_test=False)
     mean, scale = _scaling(x_fit)
@@ -76,11 +78,11 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
     clf.fit((x_fit - mean) / scale, y_fit)
     seconds = time.perf_counter() - start
     val_scores = clf.decision_function((x_val - mean) / scale)
-    threshold = metrics.choose_threshold(val_scores, y_val, target_precision)
+    threshold = metrics.choose_threshold(val_scores, y_val, target_precision, min_recall)
     at_threshold = metrics.report(val_scores, y_val, threshold)
     info = {"backend": backend, "train_seconds": round(seconds, 3), "n_train": int(len(x_fit)),
             "n_validation": int(len(x_val)), "target_precision": target_precision,
-            "validation": at_threshold, "dataset": str(data), "C": C, "gamma": str(gamma)}
+            "min_recall": min_recall, "validation": at_threshold, "dataset": str(data), "C": C, "gamma": str(gamma)}
     pre = _as_precondition(clf, meta, mean, scale, threshold, info)
     pre.save(out)
     return {"out": str(out), "kernel": kernel, "backend": backend, **info,
@@ -125,7 +127,8 @@ def _sklearn_latency_us(clf, x: np.ndarray, repeats: int = 200) -> float:
 
 
 def compare(data, kernels=("linear", "poly", "rbf"), backends=BACKENDS, test=None, C=1.0,
-            gamma="scale", class_weight=None, target_precision=0.98, seed=0) -> dict:
+            gamma="scale", class_weight=None, target_precision=0.98, seed=0,
+            min_recall=MIN_RECALL) -> dict:
     for kernel in kernels:
         make_classifier(backends[0], kernel, C, gamma, class_weight)  # bad names: fail first
     x, y, meta = _load(data)
@@ -149,7 +152,7 @@ def compare(data, kernels=("linear", "poly", "rbf"), backends=BACKENDS, test=Non
             clf.fit(scaled(x_fit), y_fit)
             seconds = time.perf_counter() - start
             threshold = metrics.choose_threshold(clf.decision_function(scaled(x_val)), y_val,
-                                                 target_precision)
+                                                 target_precision, min_recall)
             scores = clf.decision_function(scaled(x_test))
             pre = _as_precondition(clf, meta, mean, scale, threshold, {})
             row = {"kernel": kernel, "backend": backend, "observations": int(len(x_fit)),
@@ -166,4 +169,5 @@ def compare(data, kernels=("linear", "poly", "rbf"), backends=BACKENDS, test=Non
         if len(preds) == 2:
             rows[-1]["agreement_with_jax"] = round(float(np.mean(preds["jax"] == preds["sklearn"])), 4)
     return {"data": str(data), "test": str(test) if test else "held-out 20%",
-            "n_test": int(len(y_test)), "target_precision": target_precision, "rows": rows}
+            "n_test": int(len(y_test)), "target_precision": target_precision,
+            "min_recall": min_recall, "rows": rows}

@@ -139,15 +139,25 @@ def _check_c(value: float) -> float:
     return value
 
 
+def _check_rates(args) -> None:
+    for name, value in (("--target-precision", args.target_precision),
+                        ("--min-recall", args.min_recall)):
+        if not 0.0 <= value <= 1.0:
+            raise UserError(f"{name} must be between 0 and 1, got {value}")
+
+
 def cmd_train(args) -> int:
     from learning import train
+
+    _check_rates(args)
 
     if args.backend not in train.BACKENDS:
         raise UserError(f"unknown backend {args.backend!r}; known: {', '.join(train.BACKENDS)}")
     r = train.train(args.data, args.out, kernel=args.kernel, backend=args.backend,
                     C=_check_c(args.C), gamma=_gamma(args.gamma),
                     class_weight="balanced" if args.balanced else None,
-                    target_precision=args.target_precision, seed=args.seed)
+                    target_precision=args.target_precision, seed=args.seed,
+                    min_recall=args.min_recall)
     v = r["validation"]
     text = (f"{r['out']}: {r['backend']} {r['kernel']} SVM on {r['n_train']} samples in "
             f"{r['train_seconds']:.2f} s, {r['n_support']} support vectors; threshold "
@@ -161,10 +171,13 @@ def cmd_train(args) -> int:
 def cmd_compare(args) -> int:
     from learning import train
 
+    _check_rates(args)
+
     kernels = [k.strip() for k in args.kernels.split(",") if k.strip()]
     r = train.compare(args.data, kernels=kernels, test=args.test, C=_check_c(args.C),
                       gamma=_gamma(args.gamma), target_precision=args.target_precision,
-                      seed=args.seed, class_weight="balanced" if args.balanced else None)
+                      seed=args.seed, class_weight="balanced" if args.balanced else None,
+                      min_recall=args.min_recall)
     from mjx_compose.demo import comparison_table
 
     _emit(args, r, comparison_table(r))
@@ -275,6 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--gamma", default="scale")
         p.add_argument("--balanced", action="store_true", help="class_weight='balanced'")
         p.add_argument("--target-precision", type=float, default=0.98)
+        p.add_argument("--min-recall", type=float, default=0.5,
+                       help="the threshold keeps at least this share of held-out successes")
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--json", action="store_true")
         p.set_defaults(func=cmd_train if name == "train" else cmd_compare)

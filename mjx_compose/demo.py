@@ -80,5 +80,6 @@ def comparison_table(r: dict) -> str:
         lines.append(" ".join(f"{row[c]:>9.4g}" if isinstance(row[c], float) else f"{row[c]:>9}"
                               for c in cols))
     lines.append(f"test: {r['test']} ({r['n_test']} samples); threshold for precision "
-                 f">= {r['target_precision']} chosen on validation data")
+                 f">= {r['target_precision']} (keeping recall >= {r.get('min_recall', 0)}) "
+                 "chosen on validation data")
     return "\n".join(lines)

@@ -202,3 +202,13 @@ def test_pushed_hard_backward_it_lies_back_gets_up_and_ends_balanced(planar, rep
     assert all(step in chain for step in order), chain
     assert [chain.index(s) for s in order] == sorted(chain.index(s) for s in order)
     assert chain[-1] == "balance" and ended_balanced(record)
+
+
+def test_the_automatic_chain_gets_up_from_supine(planar, repertoire):
+    from mjx_compose.scenarios import ended_balanced
+
+    repertoire.reset(*poses.lying_state(planar, face_down=False))
+    record = repertoire.run(8.0)
+    chain = [link["controller"] for link in record.chain()]
+    assert chain[:3] == ["supine-to-kneel", "kneel-to-crouch", "crouch-to-stand"], chain
+    assert chain[-1] == "balance" and ended_balanced(record)

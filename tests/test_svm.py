@@ -182,3 +182,13 @@ def test_gradient_tuning_matches_grid_search_accuracy():
     grid = GridSearchCV(SVC(), {"C": [0.1, 1, 10, 100], "gamma": [0.01, 0.1, 1, 10]}, cv=3)
     best = grid.fit(x_fit, y_fit).score(x_test, y_test)
     assert tuned >= best - 0.03
+
+
+def test_threshold_keeps_the_minimum_recall_when_the_precision_target_is_out_of_reach():
+    scores = np.array([3.0, 2.0, 1.0, 0.0, -1.0, -2.0])
+    labels = np.array([1, -1, 1, 1, -1, 1])  # precision never reaches 0.99 below the top
+    strict = metrics.choose_threshold(scores, labels, 0.99)
+    assert strict == pytest.approx(2.5)  # only the top score: recall 1/4
+    kept = metrics.choose_threshold(scores, labels, 0.99, min_recall=0.5)
+    assert np.mean(scores[labels > 0] > kept) >= 0.5 > np.mean(scores[labels > 0] > strict)
+    assert kept == pytest.approx(0.5)  # the largest threshold keeping half the successes
