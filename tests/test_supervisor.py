@@ -180,25 +180,18 @@ def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
     assert "/bids/margin/balance rows=4000" in summary.replace("  ", " ")
 
 
-def test_pushed_hard_forward_it_falls_gets_up_and_ends_balanced(planar, repertoire):
+@pytest.mark.parametrize("force, direction, get_up", [
+    (300.0, 0.0, "prone-to-kneel"),  # forward: lands on hands and knees
+    (BACKWARD_PUSH_N, 180.0, "supine-to-kneel"),  # backward: lies back, rolls over
+])
+def test_pushed_hard_it_falls_gets_up_and_ends_balanced(planar, repertoire, force, direction,
+                                                        get_up):
     from mjx_compose.scenarios import pelvis_push, ended_balanced
 
     repertoire.reset(*poses.standing_state(planar))
-    record = repertoire.run(10.0, pelvis_push(planar, 300.0, 0.0))
+    record = repertoire.run(10.0, pelvis_push(planar, force, direction))
     chain = [link["controller"] for link in record.chain()]
-    order = ["fall", "prone-to-kneel", "kneel-to-crouch", "crouch-to-stand"]
-    assert all(step in chain for step in order), chain
-    assert [chain.index(s) for s in order] == sorted(chain.index(s) for s in order)
-    assert chain[-1] == "balance" and ended_balanced(record)
-
-
-def test_pushed_hard_backward_it_lies_back_gets_up_and_ends_balanced(planar, repertoire):
-    from mjx_compose.scenarios import pelvis_push, ended_balanced
-
-    repertoire.reset(*poses.standing_state(planar))
-    record = repertoire.run(10.0, pelvis_push(planar, BACKWARD_PUSH_N, 180.0))
-    chain = [link["controller"] for link in record.chain()]
-    order = ["fall", "supine-to-kneel", "kneel-to-crouch", "crouch-to-stand"]
+    order = ["fall", get_up, "kneel-to-crouch", "crouch-to-stand"]
     assert all(step in chain for step in order), chain
     assert [chain.index(s) for s in order] == sorted(chain.index(s) for s in order)
     assert chain[-1] == "balance" and ended_balanced(record)
