@@ -56,6 +56,7 @@ def squatting(sensors, min_height: float = 0.38, max_speed: float = 0.2) -> jnp.
 class KneelToCrouch(PoseController):
     name = "kneel-to-crouch"
     priority = 3.0
+    sustains = True  # holds the squat until crouch-to-stand bids
 
     @staticmethod
     def default_config():

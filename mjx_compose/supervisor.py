@@ -15,7 +15,9 @@ Each step (`Supervisor.step`):
 The controllers are the same objects the batched sampler runs. One jitted `tick` reads
 the sensors, evaluates every manual pre-condition and runs the active controller's `act`,
 `post` and `expected` through `lax.switch`; learned pre-conditions (SVMs) are a second
-small compiled call on the features the tick returns, so a step costs one or two calls. Physics is MuJoCo C (`mj_step`), driven by the same PD
+small compiled call on the features the tick returns, so a step costs one or two calls.
+A learned margin replaces the manual one only within the region its training data
+covered (`SupervisorConfig.domain_limit`). Physics is MuJoCo C (`mj_step`), driven by the same PD
 servos and joint-limit springs as the MJX sampler (`physics.pd_torque`,
 `physics.limit_spring_torque`); both backends read identical sensors (`sensors.read`).
 
@@ -50,7 +52,8 @@ class SupervisorConfig:
     command_timeout: float = 3.0  # s a request waits for its controller's pre-conditions
     guard_seconds: float = 0.05  # failing this soon after winning trips the loop guard
     guard_cooldown: float = 0.5  # s the guarded controller sits out
-    domain_limit: float = 6.0  # learned margins count only within this many std of the data
+    domain_limit: float = 6.0  # learned margins count within this many std of the data;
+    # outside it the controller's manual pre-condition answers
 
 
 def default_config() -> SupervisorConfig:
@@ -160,15 +163,15 @@ def manual_margin(controller: Controller) -> MarginFn:
 
 def learned_feature_margin(learned, domain_limit: float):
     """A learned pre-condition as a margin of the sampler's feature vector: the SVM's
-    decision value minus its operating threshold, and -1 outside the region the training
-    data covered (an RBF machine far from every sample says nothing about the controller)."""
+    decision value minus its operating threshold, and whether `x` lies within
+    `domain_limit` standard deviations of the training data in every feature (outside,
+    an RBF machine far from every sample says nothing about the controller)."""
     raw = learned.raw_margin_fn()
     mean = jnp.asarray(learned.feature_mean, jnp.float32)
     scale = jnp.asarray(learned.feature_scale, jnp.float32)
 
     def margin(x):
-        inside = jnp.all(jnp.abs((x - mean) / scale) < domain_limit)
-        return jnp.where(inside, raw(x), -1.0)
+        return raw(x), jnp.all(jnp.abs((x - mean) / scale) < domain_limit)
 
     return margin
 
@@ -200,13 +203,15 @@ class Supervisor:
         # Learned margins run as a second small program on the tick's feature vector:
         # compiled into the tick, XLA's fusion made two ~250-vector machines cost 120 us
         # a step against 25 us on their own.
-        self.margin_fns = [None if c.name in preconditions else manual_margin(c)
-                           for c in self.controllers]
+        # Manual margins for every controller: they answer for a learned one outside the
+        # region its training data covered.
+        self.margin_fns = [manual_margin(c) for c in self.controllers]
         self.learned_slots = np.array([i for i, c in enumerate(self.controllers)
                                        if c.name in preconditions], np.int64)
         learned = [learned_feature_margin(preconditions[self.names[i]], self.config.domain_limit)
                    for i in self.learned_slots]
-        self._learned = jax.jit(lambda x: jnp.stack([f(x) for f in learned])) if learned else None
+        self._learned = jax.jit(
+            lambda x: tuple(map(jnp.stack, zip(*[f(x) for f in learned])))) if learned else None
         self.n_features = len(feature_names(model))
         self.default_index = self.names.index("default")
         self.priorities = np.array([c.priority for c in self.controllers], np.float64)
@@ -220,8 +225,8 @@ class Supervisor:
         model = self.model
         obs = sensing.read(model, mj_state)
         state = physics.State(qpos, qvel, time)
-        margins = jnp.stack([jnp.asarray(0.0 if f is None else f(obs, state), jnp.float32)
-                             for f in self.margin_fns])  # learned slots: filled in by _call
+        margins = jnp.stack([jnp.asarray(f(obs, state), jnp.float32)
+                             for f in self.margin_fns])  # learned slots: replaced by _call
         angles = physics.joint_angles(model, qpos)
 
         def branch(i):
@@ -283,7 +288,9 @@ class Supervisor:
         nx = self.n_features if self._learned is not None else 0
         out, x = _unpack(np.asarray(flat), len(self.names), mj.nu, mj.nv, nx)
         if self._learned is not None:
-            out.margins[self.learned_slots] = self._learned(x)
+            learned, inside = self._learned(x)
+            slots = self.learned_slots
+            out.margins[slots] = np.where(inside, learned, out.margins[slots])
         return out, memories
 
     def eligibility(self, margins: np.ndarray, time: float, exclude: int | None) -> np.ndarray:

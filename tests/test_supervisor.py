@@ -3,6 +3,8 @@ get-up chain, and the Rerun recording."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -132,6 +134,25 @@ def test_learned_and_manual_preconditions_are_interchangeable(planar):
     assert manual_chain == learned_chain == ["upright"]
     np.testing.assert_allclose(learned_record.arrays()["margin"][:, 2],
                                manual.arrays()["margin"][:, 2], atol=1e-5)
+
+
+def test_outside_its_training_data_a_learned_precondition_gives_way_to_the_manual_one(planar):
+    names = feature_names(planar)
+    never = LearnedPrecondition(  # a constant -1 machine, trained where up_z is about 0
+        model="planar", model_sha256=planar.xml_sha256, controller="upright",
+        feature_names=names, kernel=KernelParams("linear", 1.0, 3, 0.0),
+        support_vectors=np.zeros((1, len(names)), np.float32),
+        dual_coef=np.ones(1, np.float32), intercept=-1.0, threshold=0.0,
+        feature_mean=np.zeros(len(names), np.float32),
+        feature_scale=np.full(len(names), 1e3, np.float32), info={})
+    controllers = [make_controller(planar, "default"), UprightFake(planar, "upright", 5.0)]
+    chain, record = run(planar, controllers, preconditions={"upright": never})
+    assert chain == ["default"]  # inside its data (every feature within 6 std): it says no
+    narrow = dataclasses.replace(never, feature_scale=np.full(len(names), 1e-3, np.float32))
+    chain, record = run(planar, controllers, preconditions={"upright": narrow})
+    assert chain == ["upright"]  # standing is far outside: the manual margin answers
+    np.testing.assert_allclose(record.arrays()["margin"][:, 1],
+                               run(planar, controllers)[1].arrays()["margin"][:, 1], atol=1e-5)
 
 
 @pytest.fixture(scope="module")
