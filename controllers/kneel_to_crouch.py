@@ -39,6 +39,16 @@ class KneelToCrouchConfig:
     ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
     ankle_velocity_gain: float = 0.3
     com_ahead: float = 0.03  # m
+    # The poses (degrees, in POSE_JOINTS order) and timings the search found; the squat
+    # of `poses.crouch_pose` follows and is held.
+    tuck: tuple = (-91.9, 73.5, 28.6, 58.2, 6.1, 31.5)
+    sit_back: tuple = (-161.1, 151.4, -43.5, 106.8, 12.7, -4.5)
+    squat: tuple = (-135.5, 162.0, -37.3, 22.0, 50.1, -22.6)
+    durations: tuple = (0.333, 0.58, 0.409)  # s in tuck, sit_back, squat
+    blends: tuple = (0.266, 0.34, 0.51, 0.38)  # s to blend into each pose
+
+
+POSE_JOINTS = ("hip", "knee", "ankle", "shoulder", "elbow", "waist")
 
 
 def default_config() -> KneelToCrouchConfig:
@@ -64,16 +74,13 @@ class KneelToCrouch(PoseController):
 
     def __init__(self, model, config=None):
         super().__init__(model, config)
-        tuck = model.pose({"hip": -89.6, "knee": 73.5, "ankle": 27.4, "shoulder": 58.2,
-                           "elbow": 6.0, "waist": 17.9})
-        sit_back = model.pose({"hip": -157.9, "knee": 150.1, "ankle": -45.0, "shoulder": 107.9,
-                               "elbow": 16.7, "waist": -14.3})
-        squat = model.pose({"hip": -135.8, "knee": 162.0, "ankle": -45.0, "shoulder": 17.5,
-                            "elbow": 50.1, "waist": -14.4})
+        c = self.config
+        tuck, sit_back, squat = (model.pose(dict(zip(POSE_JOINTS, p)))
+                                 for p in (c.tuck, c.sit_back, c.squat))
         kp = model.per_joint(dict(poses.GROUND_KP, ankle=150))
         kd = model.per_joint(dict(poses.GROUND_KD, ankle=12))
         self.fsm = PoseFSM([tuck, sit_back, squat, poses.crouch_pose(model)], kp, kd,
-                           [0.345, 0.625, 0.368, 10.0], blend=[0.27, 0.332, 0.412, 0.4])
+                           [*c.durations, 10.0], blend=list(c.blends))
         self._ankles = jnp.asarray(model.flexion_indices("ankle"))
 
     def pre(self, sensors, state):

@@ -129,13 +129,14 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
 
 def test_ctrl_c_exits_130_and_keeps_whole_shards(tmp_path):
     out = tmp_path / "interrupted"
-    proc = start_cli("sample", *SAMPLE_ARGS, "--out", str(out))
+    # 100 chunks: far more than can finish between the first shard and the interrupt (with
+    # N's 5 the run sometimes ended first).
+    args = [a if a != str(N) else str(100 * CHUNK) for a in SAMPLE_ARGS]
+    proc = start_cli("sample", *args, "--out", str(out))
     wait_for_first_shard(proc, out)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:
-        pytest.skip("the run finished before the interrupt arrived")
-    assert proc.returncode == 130
+    assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1].startswith("error: interrupted")
     for shard in out.glob("shard-*.npz"):
         dataset.read_shard(out, int(shard.stem.split("-")[1]), 40)  # whole or absent
