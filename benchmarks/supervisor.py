@@ -1,6 +1,7 @@
 """Push-recovery under the supervisor: how often the planar robot ends upright and balanced,
 by push band, with manual (and, if given, learned) pre-conditions; the real-time factor and
-the cost of one bid. Writes benchmarks/results/supervisor.json.
+the cost of one bid, and the same run's physics alone in MuJoCo C (`mujoco.rollout`) as
+the peer. Writes benchmarks/results/supervisor.json.
 
     python benchmarks/supervisor.py [--runs 100] [--preconditions runs/demo/preconditions]
 
@@ -84,6 +85,39 @@ def bid_cost_us(supervisor: Supervisor, repeats: int = 20000) -> dict:
     return {"bid_us": round(bid, 2), "tick_us": round(tick, 1)}
 
 
+def physics_peer(supervisor: Supervisor, model, seconds: float = 5.0) -> dict:
+    """MuJoCo C alone on the same work: one large-band push-recovery run's applied controls
+    (PD torques, joint-limit springs, the push) replayed open loop through
+    `mujoco.rollout` (one thread), against the supervisor stepping that run."""
+    import mujoco
+    import mujoco.rollout
+
+    force, direction = random_push(model, 0, "large")
+    push = pelvis_push(model, force, direction)
+    supervisor.reset(*poses.standing_state(model))
+    mj, data = model.mj_model, supervisor.data
+    spec = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+            | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+    start_state = np.empty(mujoco.mj_stateSize(mj, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(mj, data, start_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    steps = int(round(seconds / model.dt))
+    controls = np.empty((steps, mujoco.mj_stateSize(mj, spec)))
+    start = time.perf_counter()
+    for i in range(steps):
+        supervisor.force = push(data.time)
+        supervisor.step()
+        mujoco.mj_getState(mj, data, controls[i], spec)  # what that step applied
+    supervised = time.perf_counter() - start
+    rollout_data = mujoco.MjData(mj)
+    start = time.perf_counter()
+    mujoco.rollout.rollout(mj, rollout_data, start_state[None], controls[None],
+                           control_spec=spec, nstep=steps)
+    physics = time.perf_counter() - start
+    return {"mujoco_c_real_time_factor": round(seconds / physics, 1),
+            "supervisor_real_time_factor": round(seconds / supervised, 2),
+            "supervisor_over_mujoco_c": round(physics / supervised, 3)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=100)
@@ -104,9 +138,11 @@ def main() -> None:
         print(f"{label} pre-conditions ({', '.join(sorted(learned)) or 'all manual'}):")
         results[label] = {"learned": sorted(learned), "compile_s": round(compile_s, 2),
                           "bands": bench_bands(supervisor, model, args.runs),
-                          **bid_cost_us(supervisor)}
-        print(f"   one bid {results[label]['bid_us']} us, one tick "
-              f"{results[label]['tick_us']} us")
+                          **bid_cost_us(supervisor), **physics_peer(supervisor, model)}
+        r = results[label]
+        print(f"   one bid {r['bid_us']} us, one tick {r['tick_us']} us; MuJoCo C alone on the "
+              f"same run: real-time factor {r['mujoco_c_real_time_factor']} (supervisor / C: "
+              f"{r['supervisor_over_mujoco_c']})")
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {RESULTS}")
