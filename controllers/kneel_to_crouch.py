@@ -4,9 +4,10 @@ Phases: the toes tuck under; the hips and knees flex fully so the pelvis sits ba
 the heels while the arms push; the knees lift and the ankles dorsiflex onto flat feet;
 then the squat of `poses.crouch_pose` is held. Once the feet are flat (the last two
 phases) the ankles keep the centre of mass over them (crouch-to-stand's feedback), so the
-squat settles instead of sitting back. (The angles and timings were found by a random
-search through this controller, run by the supervisor, from the kneeling states that
-prone-to-kneel and supine-to-kneel end in after push-recovery falls.)
+squat settles instead of sitting back. (The angles and timings, in the config, were found
+by a random search through this controller, run by the supervisor, from the kneeling
+states that prone-to-kneel and supine-to-kneel end in after push-recovery falls:
+`tools/tune_kneel_to_crouch.py`.)
 
 Pre-conditions: kneeling (`prone_to_kneel.kneeling`: a knee and a hand down, pelvis
   0.4-0.7 m high and pitched 45-85 degrees forward, nearly at rest).

@@ -82,7 +82,8 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
     at_threshold = metrics.report(val_scores, y_val, threshold)
     info = {"backend": backend, "train_seconds": round(seconds, 3), "n_train": int(len(x_fit)),
             "n_validation": int(len(x_val)), "target_precision": target_precision,
-            "min_recall": min_recall, "validation": at_threshold, "dataset": str(data), "C": C, "gamma": str(gamma)}
+            "min_recall": min_recall, "validation": at_threshold, "dataset": str(data),
+            "C": C, "gamma": str(gamma)}
     pre = _as_precondition(clf, meta, mean, scale, threshold, info)
     pre.save(out)
     return {"out": str(out), "kernel": kernel, "backend": backend, **info,

@@ -130,7 +130,7 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
 def test_ctrl_c_exits_130_and_keeps_whole_shards(tmp_path):
     out = tmp_path / "interrupted"
     # 100 chunks: far more than can finish between the first shard and the interrupt (with
-    # N's 5 the run sometimes ended first).
+    # N's 5 chunks the run sometimes ended first).
     args = [a if a != str(N) else str(100 * CHUNK) for a in SAMPLE_ARGS]
     proc = start_cli("sample", *args, "--out", str(out))
     wait_for_first_shard(proc, out)
