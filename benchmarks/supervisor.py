@@ -133,7 +133,7 @@ def main() -> None:
         start = time.perf_counter()
         supervisor = Supervisor(model, [make_controller(model, n) for n in names], learned)
         supervisor.reset(*poses.standing_state(model))
-        supervisor.run(model.dt)
+        supervisor.warm_up()
         compile_s = time.perf_counter() - start
         print(f"{label} pre-conditions ({', '.join(sorted(learned)) or 'all manual'}):")
         results[label] = {"learned": sorted(learned), "compile_s": round(compile_s, 2),

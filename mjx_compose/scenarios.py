@@ -113,7 +113,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
             if not (math.isfinite(value) and value >= 0):
                 raise UserError(f"{name} must be a non-negative number, got {value}")
         push = pelvis_push(model, force, direction, push_start, push_duration)
-    supervisor._call(supervisor.active, False)  # compile first: time the stepping only
+    supervisor.warm_up()  # compile first: time the stepping only
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
     record = supervisor.run(seconds, push, bar)

@@ -15,6 +15,7 @@ polygon is the interval of touching heel/toe x coordinates.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -76,6 +77,34 @@ def point_heights(model: Model, sensordata, part: str):
     centres = sensordata[addresses]  # (k, 3)
     height = centres[:, 2] - radii
     return centres.at[:, 2].set(0.0), height
+
+
+def contact_flags(model: Model, sensordata) -> Contacts:
+    """Which parts touch the ground: a part touches when any of its end-sphere points is
+    within `CONTACT_DISTANCE` of the floor. One gather and one reduction for all parts
+    (not one per part): on the CPU each separate reduction is a kernel launch, and the
+    supervisor pays for every launch each step."""
+    z, radii, members = _contact_table(model)
+    touching = sensordata[z] - radii < CONTACT_DISTANCE
+    padded = jnp.concatenate([touching, jnp.zeros(1, bool)])  # members pad with its index
+    flags = jnp.any(padded[members], axis=-1)
+    return Contacts(*(flags[i] for i in range(len(CONTACT_PARTS))))
+
+
+@functools.cache
+def _contact_table(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every part's points stacked: sensordata addresses of their heights, radii, and
+    per part (CONTACT_PARTS order) the indices of its points, padded with len(points)."""
+    tables = [model.contact_points[part] for part in CONTACT_PARTS]
+    z = np.concatenate([addresses[:, 2] for addresses, _ in tables])
+    radii = np.concatenate([r for _, r in tables])
+    width = max(len(r) for _, r in tables)
+    members = np.full((len(tables), width), len(z))
+    start = 0
+    for row, (_, r) in enumerate(tables):
+        members[row, :len(r)] = np.arange(start, start + len(r))
+        start += len(r)
+    return z, radii, members
 
 
 def interval_margin(x, points, valid):
@@ -171,8 +200,6 @@ def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
     get = lambda name: sensordata[_sensor_slice(model, name)]  # noqa: E731
     points, height = point_heights(model, sensordata, "support")
     valid = height < CONTACT_DISTANCE
-    flags = {part: jnp.any(point_heights(model, sensordata, part)[1] < CONTACT_DISTANCE)
-             for part in CONTACT_PARTS}
     com_pos, pelvis_pos = get("com_pos"), get("pelvis_pos")
     return Sensors(
         com_pos=com_pos,
@@ -185,7 +212,7 @@ def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
         support_valid=valid,
         com_margin=support_margin(model, com_pos, points, valid),
         pelvis_margin=support_margin(model, pelvis_pos, points, valid),
-        contacts=Contacts(**flags),
+        contacts=contact_flags(model, sensordata),
         facing=get("pelvis_facing"),
         up=get("pelvis_up"),
     )

@@ -12,10 +12,12 @@ Each step (`Supervisor.step`):
   4. the loop guard: a controller that fails within `guard_seconds` of winning may not
      bid again for `guard_cooldown` seconds.
 
-The controllers are the same objects the batched sampler runs. One jitted `tick` reads
-the sensors, evaluates every manual pre-condition and runs the active controller's `act`,
-`post` and `expected` through `lax.switch`; learned pre-conditions (SVMs) are a second
-small compiled call on the features the tick returns, so a step costs one or two calls.
+The controllers are the same objects the batched sampler runs. Each controller has its
+own jitted `tick`: it reads the sensors, evaluates every manual pre-condition and runs that
+controller's `act`, `post` and `expected`; learned pre-conditions (SVMs) are a second small
+compiled call on the features the tick returns, so a step costs one or two calls. A tick
+takes the MjData fields it reads as one float32 vector and returns one: per-call argument
+conversion, not arithmetic, is most of what a program this small costs.
 A learned margin replaces the manual one only within the region its training data
 covered (`SupervisorConfig.domain_limit`). Physics is MuJoCo C (`mj_step`), driven by the same PD
 servos and joint-limit springs as the MJX sampler (`physics.pd_torque`,
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import re
 from typing import Callable, NamedTuple, Sequence
 
@@ -82,19 +85,48 @@ class MjState(NamedTuple):
     xfrc_applied: np.ndarray
 
 
+class TickInput(NamedTuple):
+    """Everything a tick reads, unpacked inside the program from one float32 vector."""
+
+    mj_state: MjState
+    state: physics.State
+    time_active: jax.Array  # s since the controller won
+    reset: jax.Array  # start from fresh memory
+
+
+def _input_sizes(mj: mujoco.MjModel) -> list[int]:
+    return [mj.nsensordata, mj.nv, mj.nv, mj.nbody * 6, mj.nq, mj.nv, 1, 1, 1]
+
+
+def pack_input(data: mujoco.MjData, time_active: float, reset: bool) -> np.ndarray:
+    return np.concatenate([data.sensordata, data.qfrc_constraint, data.qacc,
+                           data.xfrc_applied.ravel(), data.qpos, data.qvel,
+                           (data.time, time_active, float(reset))]).astype(np.float32)
+
+
+def unpack_input(mj: mujoco.MjModel, flat: jax.Array) -> TickInput:
+    ends = np.cumsum(_input_sizes(mj))
+    (sensordata, qfrc_constraint, qacc, xfrc, qpos, qvel, time, time_active,
+     reset) = jnp.split(flat, ends[:-1])
+    mj_state = MjState(sensordata, qfrc_constraint, qacc, xfrc.reshape(mj.nbody, 6))
+    return TickInput(mj_state, physics.State(qpos, qvel, time[0]), time_active[0],
+                     reset[0] > 0.5)
+
+
 class TickOut(NamedTuple):
-    """One tick's results, unpacked on the host from a single transferred vector."""
+    """What one tick decides, unpacked on the host from the single vector it returns."""
 
     margins: np.ndarray  # (n,) every controller's pre-condition margin
     ok: bool  # the active controller's expected performance holds
     done: bool  # the active controller's post-conditions hold
     ctrl: np.ndarray  # PD torques
     qfrc: np.ndarray  # joint-limit spring torques
-    com_pos: np.ndarray
-    com_margin: float
-    support: np.ndarray  # (8, 3)
-    support_valid: np.ndarray  # (8,)
-    contacts: np.ndarray  # (11,)
+    flat: np.ndarray  # the whole vector (the sensed fields below are read back from it)
+
+
+# The tick's output vector: decisions first, then what the recording shows.
+_SENSED_SHAPES = {"com_pos": (3,), "com_margin": (), "support": (8, 3), "support_valid": (8,),
+                  "contacts": (len(sensing.Contacts._fields),)}
 
 
 def _pack(margins, ok, done, ctrl, qfrc, obs: sensing.Sensors, features) -> jax.Array:
@@ -104,16 +136,18 @@ def _pack(margins, ok, done, ctrl, qfrc, obs: sensing.Sensors, features) -> jax.
 
 
 @functools.cache
-def _slices(n: int, nu: int, nv: int, nx: int) -> list[slice]:
-    sizes = [n, 1, 1, nu, nv, 3, 1, 24, 8, len(sensing.Contacts._fields), nx]
-    ends = np.cumsum(sizes)
-    return [slice(int(e - s), int(e)) for s, e in zip(sizes, ends)]
+def tick_layout(n: int, nu: int, nv: int, nx: int) -> dict[str, slice]:
+    """Where each field sits in the tick's output vector (`_pack`'s order)."""
+    sizes = {"margins": n, "ok": 1, "done": 1, "ctrl": nu, "qfrc": nv,
+             **{k: int(np.prod(shape)) for k, shape in _SENSED_SHAPES.items()}, "features": nx}
+    ends = np.cumsum(list(sizes.values()))
+    return {k: slice(int(e - size), int(e)) for (k, size), e in zip(sizes.items(), ends)}
 
 
-def _unpack(flat: np.ndarray, n: int, nu: int, nv: int, nx: int) -> tuple[TickOut, np.ndarray]:
-    p = [flat[s] for s in _slices(n, nu, nv, nx)]
-    return TickOut(p[0].copy(), bool(p[1][0]), bool(p[2][0]), p[3], p[4], p[5], float(p[6][0]),
-                   p[7].reshape(8, 3), p[8] > 0.5, p[9] > 0.5), p[10]
+def _unpack(flat: np.ndarray, layout: dict[str, slice]) -> TickOut:
+    return TickOut(flat[layout["margins"]].copy(), bool(flat[layout["ok"]][0]),
+                   bool(flat[layout["done"]][0]), flat[layout["ctrl"]], flat[layout["qfrc"]],
+                   flat)
 
 
 class Event(NamedTuple):
@@ -128,23 +162,27 @@ class Record:
 
     names: list
     priorities: np.ndarray  # (n,)
+    layout: dict  # where the sensed fields sit in a tick's output (`tick_layout`)
     time: list = dataclasses.field(default_factory=list)
     margin: list = dataclasses.field(default_factory=list)  # (n,) per step
     eligible: list = dataclasses.field(default_factory=list)  # (n,) per step
     bid: list = dataclasses.field(default_factory=list)  # a bid ran this step
     active: list = dataclasses.field(default_factory=list)  # winner's index
     qpos: list = dataclasses.field(default_factory=list)
-    com_pos: list = dataclasses.field(default_factory=list)
-    com_margin: list = dataclasses.field(default_factory=list)
-    support: list = dataclasses.field(default_factory=list)  # (8, 3) ground points
-    support_valid: list = dataclasses.field(default_factory=list)
-    contacts: list = dataclasses.field(default_factory=list)  # (11,) flags
+    ticks: list = dataclasses.field(default_factory=list)  # each step's tick output
     events: list = dataclasses.field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        keys = ("time", "margin", "eligible", "bid", "active", "qpos", "com_pos", "com_margin",
-                "support", "support_valid", "contacts")
-        return {k: np.asarray(getattr(self, k)) for k in keys}
+        """Per-step arrays: the decisions (time, margin, eligible, bid, active), qpos, and
+        the sensed com_pos (3,), com_margin, support (8, 3) ground points, support_valid
+        (8,) and contacts (11,) flags."""
+        out = {k: np.asarray(getattr(self, k))
+               for k in ("time", "margin", "eligible", "bid", "active", "qpos")}
+        ticks = np.asarray(self.ticks).reshape(len(self.ticks), -1)
+        for key, shape in _SENSED_SHAPES.items():
+            values = ticks[:, self.layout[key]].reshape((len(ticks),) + shape)
+            out[key] = values > 0.5 if key in ("support_valid", "contacts") else values
+        return out
 
     def chain(self) -> list[dict]:
         """The sequence of active controllers: name, start and end time."""
@@ -216,39 +254,43 @@ class Supervisor:
         self.default_index = self.names.index("default")
         self.priorities = np.array([c.priority for c in self.controllers], np.float64)
         self.voluntary = np.array([c.voluntary for c in self.controllers])
-        self._tick = jax.jit(self._tick_impl)
+        self._voluntary = self.voluntary.tolist()
+        self._priorities = self.priorities.tolist()
+        self._ticks: dict[int, Callable] = {}
+        mj = model.mj_model
+        self.layout = tick_layout(len(self.names), mj.nu, mj.nv,
+                                  self.n_features if learned else 0)
 
     # -- the compiled part -------------------------------------------------------------
 
-    def _tick_impl(self, mj_state: MjState, qpos, qvel, time, active, reset, memories,
-                   t_active):
-        model = self.model
-        obs = sensing.read(model, mj_state)
-        state = physics.State(qpos, qvel, time)
+    def _tick_impl(self, index: int, flat_input, memory):
+        model, controller = self.model, self.controllers[index]
+        tick = unpack_input(model.mj_model, flat_input)
+        obs, state = sensing.read(model, tick.mj_state), tick.state
         margins = jnp.stack([jnp.asarray(f(obs, state), jnp.float32)
                              for f in self.margin_fns])  # learned slots: replaced by _call
-        angles = physics.joint_angles(model, qpos)
-
-        def branch(i):
-            ctrl = self.controllers[i]
-
-            def run(memories):
-                fresh = ctrl.init_memory(angles)
-                memory = jax.tree.map(lambda a, b: jnp.where(reset, a, b), fresh, memories[i])
-                command, memory = ctrl.act(obs, state, memory, t_active)
-                ok = jnp.asarray(ctrl.expected(obs, state, memory))
-                done = jnp.asarray(ctrl.post(obs, state))
-                return command, ok, done, _replace_at(memories, i, memory)
-
-            return run
-
-        command, ok, done, memories = jax.lax.switch(
-            active, [branch(i) for i in range(len(self.controllers))], memories)
-        tau = physics.pd_torque(model, qpos, qvel, command)
-        springs = physics.limit_spring_torque(model, qpos, qvel)
-        qfrc = jnp.zeros_like(qvel).at[model.actuated_dofs].set(springs)
+        fresh = controller.init_memory(physics.joint_angles(model, state.qpos))
+        memory = jax.tree.map(lambda a, b: jnp.where(tick.reset, a, b), fresh, memory)
+        command, memory = controller.act(obs, state, memory, tick.time_active)
+        ok = jnp.asarray(controller.expected(obs, state, memory))
+        done = jnp.asarray(controller.post(obs, state))
+        tau = physics.pd_torque(model, state.qpos, state.qvel, command)
+        springs = physics.limit_spring_torque(model, state.qpos, state.qvel)
+        qfrc = jnp.zeros_like(state.qvel).at[model.actuated_dofs].set(springs)
         x = features(model, state, obs) if self._learned is not None else jnp.zeros(0)
-        return _pack(margins, ok, done, tau, qfrc, obs, x), memories
+        return _pack(margins, ok, done, tau, qfrc, obs, x), memory
+
+    def _tick(self, index: int):
+        """Controller `index`'s compiled tick (compiled the first time it runs)."""
+        if index not in self._ticks:
+            self._ticks[index] = jax.jit(functools.partial(self._tick_impl, index))
+        return self._ticks[index]
+
+    def warm_up(self) -> None:
+        """Compiles every controller's tick now, so that stepping is not interrupted
+        (and timings not skewed) by a compile when a controller first wins."""
+        for i in range(len(self.controllers)):
+            self._call(i, True)
 
     # -- running -----------------------------------------------------------------------
 
@@ -270,47 +312,49 @@ class Supervisor:
         self.only = None if only is None else self.names.index(only)
         self.active = self.default_index if only is None else self.only
         self.activated_at = 0.0
-        self.barred_until = np.zeros(len(self.names))
+        self.barred_until = [0.0] * len(self.names)  # s; the loop guard's bars
         self.pending = sorted(commands)
         self.request: int | None = None
         self.request_time = 0.0
         self.force = np.zeros(3)
         self.diverged = False
-        self.record = Record(self.names, self.priorities)
+        self.record = Record(self.names, self.priorities, self.layout)
 
-    def _call(self, active: int, reset: bool) -> TickOut:
+    def _call(self, active: int, reset: bool) -> tuple[TickOut, object]:
+        """Runs controller `active`'s tick on the current MjData; returns its results and
+        its new memory (not yet stored)."""
         d = self.data
-        mj_state = MjState(d.sensordata, d.qfrc_constraint, d.qacc, d.xfrc_applied)
-        flat, memories = self._tick(mj_state, d.qpos, d.qvel, np.float32(d.time),
-                                    np.int32(active), np.bool_(reset), self.memories,
-                                    np.float32(d.time - self.activated_at))
-        mj = self.model.mj_model
-        nx = self.n_features if self._learned is not None else 0
-        out, x = _unpack(np.asarray(flat), len(self.names), mj.nu, mj.nv, nx)
+        flat_input = pack_input(d, d.time - self.activated_at, reset)
+        flat, memory = self._tick(active)(flat_input, self.memories[active])
+        out = _unpack(np.asarray(flat), self.layout)
         if self._learned is not None:
-            learned, inside = self._learned(x)
+            learned, inside = self._learned(out.flat[self.layout["features"]])
             slots = self.learned_slots
             out.margins[slots] = np.where(inside, learned, out.margins[slots])
-        return out, memories
+        return out, memory
 
+    # The bid works on Python lists: for a handful of controllers that is several times
+    # faster than numpy's per-call overhead, and it runs every step.
     def eligibility(self, margins: np.ndarray, time: float, exclude: int | None) -> np.ndarray:
-        eligible = (margins > 0) & (self.barred_until <= time)
-        requested = np.zeros(len(self.names), bool)
-        if self.request is not None:
-            requested[self.request] = True
-        eligible &= ~self.voluntary | requested
-        if exclude is not None:
-            eligible[exclude] = False
-        return eligible
+        """Who may bid: pre-conditions hold, not barred by the loop guard, not voluntary
+        unless requested, and not `exclude` (the controller that just failed)."""
+        request = self.request
+        return np.array([margin > 0 and barred <= time and (i == request or not voluntary)
+                         and i != exclude
+                         for i, (margin, barred, voluntary) in enumerate(
+                             zip(margins.tolist(), self.barred_until, self._voluntary))])
 
     def choose(self, eligible: np.ndarray) -> int:
-        """The winner of a bid: highest (boosted) priority among the eligible, else default."""
-        if not eligible.any():
-            return self.default_index
-        score = np.where(eligible, self.priorities, -np.inf)
-        if self.request is not None:
-            score[self.request] += self.config.command_boost
-        return int(np.argmax(score))
+        """The winner of a bid: highest (boosted) priority among the eligible, else default;
+        ties go to the controller listed first."""
+        winner, best = self.default_index, -math.inf
+        for i, ok in enumerate(eligible.tolist()):
+            if ok:
+                score = self._priorities[i] + (self.config.command_boost
+                                               if i == self.request else 0.0)
+                if score > best:
+                    winner, best = i, score
+        return winner
 
     def _log(self, kind: str, text: str) -> None:
         self.record.events.append(Event(round(float(self.data.time), 4), kind, text))
@@ -331,7 +375,7 @@ class Supervisor:
         """One supervisor step: bid if needed, act, advance the physics by dt."""
         d, time = self.data, float(self.data.time)
         force_bid = self._take_commands(time)
-        out, memories = self._call(self.active, False)
+        out, memory = self._call(self.active, False)
         margins = out.margins
         failed, done = not out.ok, out.done
         bid = (force_bid or failed or done or self.active == self.default_index) \
@@ -354,17 +398,19 @@ class Supervisor:
                 if self.request is not None and self.active == self.request:
                     self.request = None
                 self.active, self.activated_at = winner, time
-                out, memories = self._call(winner, True)
+                out, memory = self._call(winner, True)
             elif (done or failed) and self.request == self.active:
                 self.request = None
-        self.memories = memories
+        self.memories = _replace_at(self.memories, self.active, memory)
         d.ctrl[:] = out.ctrl
         d.qfrc_applied[:] = out.qfrc
-        d.xfrc_applied[:] = 0.0
-        d.xfrc_applied[self.model.pelvis_body, :3] = self.force
+        xfrc = d.xfrc_applied
+        xfrc[:] = 0.0
+        xfrc[self.model.pelvis_body, :3] = self.force
         self._record(out, margins, eligible, bid)
         mujoco.mj_step(self.model.mj_model, d)
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.abs(d.qvel) < 1e4)) \
+        # NaN fails every comparison, so these also catch NaN and inf.
+        if not (d.qvel.dot(d.qvel) < 1e8 and math.isfinite(d.qpos.sum())) \
                 or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
             self.diverged = True
             self._log("diverged", "the simulation diverged (NaN or exploding state)")
@@ -377,11 +423,7 @@ class Supervisor:
         r.bid.append(bid)
         r.active.append(self.active)
         r.qpos.append(self.data.qpos.copy())
-        r.com_pos.append(out.com_pos)
-        r.com_margin.append(out.com_margin)
-        r.support.append(out.support)
-        r.support_valid.append(out.support_valid)
-        r.contacts.append(out.contacts)
+        r.ticks.append(out.flat)
 
     def run(self, seconds: float, push=None, progress=None) -> Record:
         """Steps for `seconds`. `push(time) -> force (3,)` gives the pelvis force per step."""
