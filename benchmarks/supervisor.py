@@ -25,7 +25,7 @@ from controllers import make_controller, poses
 from controllers.registry import controller_names
 from mjx_compose.model import load_model
 from mjx_compose.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, pelvis_push,
-                                   load_preconditions, random_push)
+                                   load_preconditions, random_push, run_until_balanced)
 from mjx_compose.supervisor import Supervisor
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "supervisor.json"
@@ -34,21 +34,8 @@ SECONDS, HOLD = 10.0, 0.5
 
 def recover(supervisor: Supervisor, model, force: float, direction: float) -> tuple[bool, float]:
     supervisor.reset(*poses.standing_state(model))
-    push = pelvis_push(model, force, direction)
-    balance = supervisor.names.index("balance")
-    held_since = None
-    for _ in range(int(round(SECONDS / model.dt))):
-        t = supervisor.data.time
-        supervisor.force = push(t)
-        supervisor.step()
-        if supervisor.diverged:
-            return False, t
-        ok = supervisor.active == balance and supervisor.record.margin[-1][balance] > 0
-        held_since = (held_since if held_since is not None else t) if ok else None
-        if held_since is not None and t > PUSH_START + PUSH_DURATION \
-                and t - held_since >= HOLD:
-            return True, t
-    return False, SECONDS
+    return run_until_balanced(supervisor, SECONDS, HOLD, pelvis_push(model, force, direction),
+                              after=PUSH_START + PUSH_DURATION)
 
 
 def bench_bands(supervisor: Supervisor, model, runs: int) -> dict:

@@ -4,18 +4,24 @@ When balance is lost the fall direction is read once (where the COM is heading r
 to the feet) and kept. Falling forward, the arms point at the ground just ahead in the
 world frame (whatever the trunk's pitch), the head comes up and hips and knees bend, so
 the hands absorb the impact and the figure lands on hands and knees (the forward angles
-came from a search in MuJoCo C over 300-500 N pushes). Falling backward, the figure sits
-down (hips and knees flex, chin tucked) with the arms reaching back, so the pelvis and
-hands land first and the head is spared.
+came from a search in MuJoCo C over 300-500 N pushes). On hands and knees it blends into
+`FallConfig.landing` (knees tucked, arms reaching on); if it settles there in a kneel the
+fall is over kneeling and kneel-to-crouch takes over at once, otherwise it goes down onto
+its chest and prone-to-kneel gets it up. (The landing pose was searched through the
+supervisor on push-recovery runs, `tools/tune_fall_landing.py`; see the README for what
+it changed.) Falling backward, the figure sits down (hips and knees flex, chin tucked)
+with the arms reaching back, so the pelvis and hands land first and the head is spared.
 
 Pre-conditions: not balanced (COM ground projection `min_outside` m outside the support,
   or the pelvis tilted past `min_tilt_deg`), pelvis higher than `min_height` (still
   falling), vertical COM speed under `max_fall_speed`, hips and hands not on the ground.
 Post-conditions: down and stopped: hands, knees, pelvis or torso on the ground and the COM
   slower than `rest_speed` (after a backward fall, also lying: pelvis and trunk within
-  `lie_angle_deg` of face up), or the head touches the ground.
+  `lie_angle_deg` of face up; on hands and knees, also kneeling as kneel-to-crouch
+  needs, `prone_to_kneel.kneeling`), or the head touches the ground.
 Expected performance: the fall keeps its direction (the trunk does not pitch back past
-  vertical against it) and ground contact comes within `contact_time` seconds.
+  vertical against it), ground contact comes within `contact_time` seconds, and after
+  landing on hands and knees the kneel settles within `kneel_time` seconds.
 Nominal state: standing at the equilibrium lean, tipping forward at 0.6 m/s (a push).
 """
 
@@ -29,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from controllers import poses
+from controllers.prone_to_kneel import kneeling
 from mjx_compose.controller import Controller, soft_min
 from mjx_compose.physics import Command
 from mjx_compose.sensors import support_centre
@@ -54,6 +61,16 @@ class FallConfig:
     forward_knee_deg: float = 108.0
     forward_ankle_deg: float = 8.0
     shoulder_kp: float = 183.0  # found by a search over pushes of 300-500 N
+    # Landed forward on hands and knees, the figure blends into `landing` over
+    # `landing_blend` s; a kneel that has not settled within `kneel_time` s of landing is
+    # a failed fall.
+    landing_blend: float = 0.3
+    kneel_time: float = 1.5
+    # deg: hip, knee, ankle, shoulder, elbow, waist (searched: tools/tune_fall_landing.py)
+    landing: tuple = (-83.6, 123.7, 8.1, 125.2, 11.1, -2.4)
+
+
+LANDING_JOINTS = ("hip", "knee", "ankle", "shoulder", "elbow", "waist")
 
 
 def default_config() -> FallConfig:
@@ -64,6 +81,7 @@ class FallMemory(NamedTuple):
     direction: jax.Array  # +1 forward, -1 backward, 0 not yet read
     elapsed: jax.Array
     seated: jax.Array  # the pelvis has come down to `seated_height`
+    on_all_fours: jax.Array  # s since a forward fall landed on hands and knees
 
 
 class Fall(Controller):
@@ -87,6 +105,8 @@ class Fall(Controller):
         lie_back = model.pose({"shoulder": 90, "elbow": 30, "waist": -45, "neck": 50,
                                "hip": -10, "knee": 20})
         self._poses = jnp.asarray(np.stack([backward, forward, lie_back]), jnp.float32)
+        landing = dict(zip(LANDING_JOINTS, c.landing))
+        self._landing = jnp.asarray(model.pose({**landing, "neck": -20}), jnp.float32)
         self._kp = jnp.asarray(model.per_joint({"waist": 200, "neck": 100, "head": 40,
                                                 "shoulder": c.shoulder_kp, "elbow": 70, "hip": 200,
                                                 "knee": 150, "ankle": 60}))
@@ -96,7 +116,7 @@ class Fall(Controller):
 
     def init_memory(self, joint_angles=None):
         zero = jnp.zeros((), jnp.float32)
-        return FallMemory(zero, zero, jnp.zeros((), bool))
+        return FallMemory(zero, zero, jnp.zeros((), bool), zero)
 
     def _heading(self, sensors) -> jax.Array:
         ahead = sensors.com_pos[0] - support_centre(sensors)[0] + 0.3 * sensors.com_vel[0]
@@ -116,11 +136,22 @@ class Fall(Controller):
         direction = jnp.where(memory.direction == 0.0, self._heading(sensors), memory.direction)
         reach = self._trunk_pitch(sensors, state) + np.deg2rad(self.config.forward_reach_deg)
         forward = self._poses[1].at[self._shoulders].set(jnp.clip(reach, 0.0, 2.6))
+        dt = self.model.dt
+        landing = self._on_all_fours(sensors)
+        on_all_fours = jnp.where((direction > 0) & ((memory.on_all_fours > 0) | landing),
+                                 memory.on_all_fours + dt, 0.0)
+        alpha = jnp.clip(on_all_fours / self.config.landing_blend, 0.0, 1.0)
+        forward = forward + alpha * (self._landing - forward)
         seated = memory.seated | (sensors.pelvis_pos[2] < self.config.seated_height)
         backward = jnp.where(seated, self._poses[2], self._poses[0])
         target = jnp.where(direction > 0, forward, backward)
         command = Command(target, self._kp, self._kd, jnp.zeros_like(target))
-        return command, FallMemory(direction, memory.elapsed + self.model.dt, seated)
+        return command, FallMemory(direction, memory.elapsed + dt, seated, on_all_fours)
+
+    @staticmethod
+    def _on_all_fours(sensors):
+        c = sensors.contacts
+        return (c.knee_l | c.knee_r) & (c.hand_l | c.hand_r) & ~c.torso & ~c.head
 
     def _trunk_pitch(self, sensors, state):
         return jnp.arctan2(sensors.up[0], sensors.up[2]) + state.qpos[
@@ -138,14 +169,17 @@ class Fall(Controller):
         lying_back = ((sensors.facing[2] > np.cos(np.deg2rad(c.lie_angle_deg)))
                       & (trunk_pitch < -np.deg2rad(90.0 - c.lie_angle_deg)))
         forward = sensors.up[0] > 0.0
-        return (self._landed(sensors) & (jnp.linalg.norm(sensors.com_vel) < c.rest_speed)
-                & (forward | lying_back)) | sensors.contacts.head
+        # On hands and knees the fall is over once the kneel has settled, not on the way.
+        settling = self._on_all_fours(sensors) & ~kneeling(sensors)
+        return ((self._landed(sensors) & (jnp.linalg.norm(sensors.com_vel) < c.rest_speed)
+                 & (forward | lying_back) & ~settling) | sensors.contacts.head)
 
     def expected(self, sensors, state, memory):
         # The trunk's forward lean (pelvis up vector's x) must not reverse the fall.
         keeps_direction = memory.direction * sensors.up[0] > -0.1
         in_time = self._landed(sensors) | (memory.elapsed < self.config.contact_time)
-        return (keeps_direction | (memory.direction == 0.0)) & in_time
+        kneels_in_time = memory.on_all_fours < self.config.kneel_time
+        return (keeps_direction | (memory.direction == 0.0)) & in_time & kneels_in_time
 
     def nominal_state(self, model=None):
         model = model or self.model

@@ -16,7 +16,9 @@ Post-conditions (`squatting`): both feet down, COM inside their support by 1 cm,
   and 0.8 m, COM slower than `settled_speed` (a squat crouch-to-stand can rise from: one
   lower or still moving back made it hop off its feet).
 Expected performance: the head and torso stay off the ground, the figure does not roll
-  onto its back, and the squat comes within `time_limit` seconds.
+  onto its back, it is not back on hands and knees (`kneeling`) once the squat phase has
+  begun (the sit-back failed: a new bid starts it over at once), and the squat comes
+  within `time_limit` seconds.
 Nominal state: `poses.kneel_state`, on hands and knees at rest.
 """
 
@@ -99,8 +101,11 @@ class KneelToCrouch(PoseController):
 
     def expected(self, sensors, state, memory):
         c = sensors.contacts
-        return ~c.head & ~c.torso & (sensors.facing[2] < 0.5) & (memory.elapsed
-                                                                  < self.config.time_limit)
+        # Back on hands and knees once the squat is under way: the sit-back failed, and
+        # starting over (a new bid) beats waiting out the time limit.
+        knelt_again = (memory.phase >= 3) & kneeling(sensors)
+        return (~c.head & ~c.torso & (sensors.facing[2] < 0.5) & ~knelt_again
+                & (memory.elapsed < self.config.time_limit))
 
     def nominal_state(self, model=None):
         return poses.kneel_state(model or self.model)

@@ -81,6 +81,27 @@ def ended_balanced(record: Record) -> bool:
     return bool(np.all(a["active"][tail] == b) and np.all(a["margin"][tail, b] > 0))
 
 
+def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push=None,
+                       after: float = 0.0) -> tuple[bool, float]:
+    """Steps a reset supervisor until balance has been active with its pre-conditions true
+    for `hold` s (ending after `after` s of simulated time), or `seconds` pass, or the
+    simulation diverges. `push(time) -> force` drives the pelvis. Returns (balanced, time)."""
+    balance = supervisor.names.index("balance")
+    held_since = None
+    while supervisor.data.time < seconds - 1e-9:
+        t = supervisor.data.time
+        if push is not None:
+            supervisor.force = push(t)
+        supervisor.step()
+        if supervisor.diverged:
+            return False, t
+        holding = supervisor.active == balance and supervisor.record.margin[-1][balance] > 0
+        held_since = (held_since if held_since is not None else t) if holding else None
+        if held_since is not None and t > after and t - held_since >= hold:
+            return True, t
+    return False, seconds
+
+
 def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float = 10.0,
                  commands: Sequence[UserCommand] = (), preconditions=None,
                  push_force: float | None = None, push_direction: float | None = None,

@@ -173,6 +173,18 @@ def test_each_controller_reaches_its_post_conditions_from_its_nominal_state(
     assert reached and not repertoire.diverged
 
 
+def test_kneel_to_crouch_gives_up_once_back_on_hands_and_knees(planar, repertoire):
+    name = "kneel-to-crouch"
+    repertoire.reset(*make_controller(planar, name).nominal_state(planar), only=name)
+    out, memory = repertoire._call(repertoire.active, True)
+    assert out.ok  # kneeling is where it starts
+    i = repertoire.names.index(name)
+    repertoire.memories = repertoire.memories[:i] + (memory._replace(
+        phase=jnp.int32(3)),) + repertoire.memories[i + 1:]  # the squat phase under way
+    out, _ = repertoire._call(i, False)
+    assert not out.ok  # still (or again) kneeling: the sit-back failed, so it reports failure
+
+
 def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
     from mjx_compose.scenarios import ended_balanced
     from viz.run_view import log_run
@@ -202,7 +214,7 @@ def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
 
 
 @pytest.mark.parametrize("force, direction, get_up", [
-    (300.0, 0.0, "prone-to-kneel"),  # forward: lands on hands and knees
+    (350.0, 0.0, "prone-to-kneel"),  # forward: lands on hands and knees, then the chest
     (BACKWARD_PUSH_N, 180.0, "supine-to-kneel"),  # backward: lies back, rolls over
 ])
 def test_pushed_hard_it_falls_gets_up_and_ends_balanced(planar, repertoire, force, direction,

@@ -70,24 +70,16 @@ def _collect(seeds: list[int]) -> list[tuple]:
 
 def _score(args) -> tuple[int, float]:
     """(starts that end balanced within T_MAX, mean seconds; a failure counts T_MAX + 1)."""
+    from mjx_compose.scenarios import run_until_balanced
+
     overrides, qpos, qvel = args
     _, supervisor = _supervisor(overrides)
-    balance = supervisor.names.index("balance")
     successes, seconds = 0, []
     for qp, qv in zip(qpos, qvel):
         supervisor.reset(qp, qv)
-        held_since, done = None, False
-        while supervisor.data.time < T_MAX and not supervisor.diverged:
-            supervisor.step()
-            t = supervisor.data.time
-            holding = (supervisor.active == balance
-                       and supervisor.record.margin[-1][balance] > 0)
-            held_since = (t if held_since is None else held_since) if holding else None
-            if held_since is not None and t - held_since >= HOLD:
-                done = True
-                break
+        done, t = run_until_balanced(supervisor, T_MAX, HOLD)
         successes += done
-        seconds.append(supervisor.data.time if done else T_MAX + 1.0)
+        seconds.append(t if done else T_MAX + 1.0)
     return successes, float(np.mean(seconds))
 
 
