@@ -137,8 +137,8 @@ class Fall(Controller):
         reach = self._trunk_pitch(sensors, state) + np.deg2rad(self.config.forward_reach_deg)
         forward = self._poses[1].at[self._shoulders].set(jnp.clip(reach, 0.0, 2.6))
         dt = self.model.dt
-        landing = self._on_all_fours(sensors)
-        on_all_fours = jnp.where((direction > 0) & ((memory.on_all_fours > 0) | landing),
+        on_all_fours = jnp.where((direction > 0) & ((memory.on_all_fours > 0)
+                                                    | self._on_all_fours(sensors)),
                                  memory.on_all_fours + dt, 0.0)
         alpha = jnp.clip(on_all_fours / self.config.landing_blend, 0.0, 1.0)
         forward = forward + alpha * (self._landing - forward)

@@ -178,7 +178,8 @@ class Record:
         (8,) and contacts (11,) flags."""
         out = {k: np.asarray(getattr(self, k))
                for k in ("time", "margin", "eligible", "bid", "active", "qpos")}
-        ticks = np.asarray(self.ticks).reshape(len(self.ticks), -1)
+        width = max(s.stop for s in self.layout.values())
+        ticks = np.asarray(self.ticks, np.float32).reshape(len(self.ticks), width)
         for key, shape in _SENSED_SHAPES.items():
             values = ticks[:, self.layout[key]].reshape((len(ticks),) + shape)
             out[key] = values > 0.5 if key in ("support_valid", "contacts") else values
