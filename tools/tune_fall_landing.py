@@ -20,9 +20,9 @@ import argparse
 import dataclasses
 import json
 import multiprocessing
-import time
 
 import numpy as np
+from random_search import one_plus_one
 
 BANDS = ("medium", "large")
 # deg, in fall.LANDING_JOINTS order
@@ -99,23 +99,9 @@ def main() -> None:
             return
         if not args.out:
             parser.error("search needs --out")
-        rng = np.random.default_rng(args.seed)
-        best = _defaults()
-        best_score = _evaluate(pool, best, seeds)
-        print(f"defaults: {best_score}", flush=True)
-        for it in range(args.iterations):
-            start = time.perf_counter()
-            candidate = _perturb(best, rng, 1.0 if it % 3 else 0.5)
-            result = _evaluate(pool, candidate, seeds)
-            better = (result[0], -result[1]) > (best_score[0], -best_score[1])
-            print(f"{it}: {result} {candidate} {'better' if better else ''} "
-                  f"({time.perf_counter() - start:.0f} s)", flush=True)
-            if better:
-                best, best_score = candidate, result
-                with open(args.out, "w") as f:
-                    json.dump({"score": best_score, "seeds": args.seeds, "config": best}, f)
-        print(f"best {best_score}: {json.dumps(best)}")
-
+        one_plus_one(lambda config: _evaluate(pool, config, seeds), _perturb, _defaults(),
+                     args.iterations, np.random.default_rng(args.seed), args.out,
+                     {"seeds": args.seeds})
 
 if __name__ == "__main__":
     main()

@@ -24,9 +24,9 @@ import argparse
 import dataclasses
 import json
 import multiprocessing
-import time
 
 import numpy as np
+from random_search import one_plus_one
 
 T_MAX, HOLD = 4.3, 0.3  # s: the time a push-recovery run has left once kneeling
 POSES = ("tuck", "sit_back", "squat")
@@ -152,23 +152,10 @@ def main() -> None:
             ok, seconds = evaluate(config, args.skip, len(qpos))
             print(f"{ok} of {n} kneels end balanced within {T_MAX} s (mean {seconds} s)")
             return
-        rng = np.random.default_rng(args.seed)
-        best = _defaults()
-        best_score = evaluate(best, 0, args.train)
-        print(f"defaults: {best_score}", flush=True)
-        for it in range(args.iterations):
-            start = time.perf_counter()
-            candidate = _perturb(best, rng, args.scale * (1.0 if it % 3 else 0.5))
-            result = evaluate(candidate, 0, args.train)
-            better = (result[0], -result[1]) > (best_score[0], -best_score[1])
-            print(f"{it}: {result} {'better' if better else ''} "
-                  f"({time.perf_counter() - start:.0f} s)", flush=True)
-            if better:
-                best, best_score = candidate, result
-                with open(args.out, "w") as f:
-                    json.dump({"score": best_score, "train": args.train, "config": best}, f)
-        print(f"best {best_score}: {json.dumps(best)}")
-
+        one_plus_one(lambda config: evaluate(config, 0, args.train),
+                     lambda config, rng, scale: _perturb(config, rng, args.scale * scale),
+                     _defaults(), args.iterations, np.random.default_rng(args.seed), args.out,
+                     {"train": args.train})
 
 if __name__ == "__main__":
     main()
