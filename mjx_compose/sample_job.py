@@ -16,22 +16,6 @@ from mjx_compose.model import load_model
 from mjx_compose.sampler import DIVERGED, SUCCESS, SamplerConfig, feature_names, sampler_for
 
 DEFAULT_CHUNK_TIMEOUT = 1800.0  # s; DESIGN.md records XLA runs that hung forever
-POLL_SECONDS = 0.25
-
-
-def _wait(future: concurrent.futures.Future, timeout: float):
-    """The future's result, or None after `timeout` s. Waits in short slices: a Ctrl-C
-    that the OS hands to one of XLA's threads (not the main one) leaves the main thread
-    asleep in a single long wait, and Python runs the handler only once it wakes; each
-    slice's wake-up lets the KeyboardInterrupt through within `POLL_SECONDS`."""
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            return future.result(timeout=max(0.0, min(POLL_SECONDS,
-                                                      deadline - time.monotonic())))
-        except concurrent.futures.TimeoutError:
-            if time.monotonic() >= deadline:
-                return None
 
 
 class DatasetMismatch(UserError):
@@ -146,11 +130,12 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         for i in range(done, n_shards):
             lo, hi = i * config.chunk_size, min((i + 1) * config.chunk_size, n)
             future = pool.submit(sampler.run, np.arange(lo, hi), config, seed)
-            batch = _wait(future, chunk_timeout)
-            if batch is None:
+            try:
+                batch = future.result(timeout=chunk_timeout)
+            except concurrent.futures.TimeoutError:
                 raise ChunkTimeout(
                     f"chunk {i} (samples {lo}-{hi - 1}) did not finish within {chunk_timeout:.0f} s;"
-                    f" shards 0-{i - 1} are valid; rerun the same command to resume")
+                    f" shards 0-{i - 1} are valid; rerun the same command to resume") from None
             if writer:
                 dataset.write_shard(folder, i, batch)
             sampled += hi - lo

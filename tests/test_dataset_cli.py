@@ -28,8 +28,12 @@ def cli(*args, **kwargs):
 
 
 def start_cli(*args):
+    # A shell that starts pytest in the background (`cmd &` without job control) leaves
+    # SIGINT ignored, the child inherits that and Python then never raises
+    # KeyboardInterrupt: give the child the default disposition, as a terminal would.
     return subprocess.Popen([sys.executable, "-m", "mjx_compose.cli", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 @pytest.fixture(scope="module")
