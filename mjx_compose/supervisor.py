@@ -254,8 +254,7 @@ class Supervisor:
         self.n_features = len(feature_names(model))
         self.default_index = self.names.index("default")
         self.priorities = np.array([c.priority for c in self.controllers], np.float64)
-        self.voluntary = np.array([c.voluntary for c in self.controllers])
-        self._voluntary = self.voluntary.tolist()
+        self._voluntary = [bool(c.voluntary) for c in self.controllers]
         self._priorities = self.priorities.tolist()
         self._ticks: dict[int, Callable] = {}
         mj = model.mj_model
