@@ -7,9 +7,11 @@ import functools
 from controllers.balance import BalanceController
 from controllers.crouch_to_stand import CrouchToStand
 from controllers.default import DefaultController
+from controllers.double_stance_to_crouch import DoubleStanceToCrouch
 from controllers.fall import Fall
 from controllers.kneel_to_crouch import KneelToCrouch
 from controllers.prone_to_kneel import ProneToKneel
+from controllers.protective_step import ProtectiveStep
 from controllers.supine_to_kneel import SupineToKneel
 from mjx_compose.errors import unknown_name
 from mjx_compose.model import MODEL_NAMES, Model, load_model
@@ -18,7 +20,8 @@ REGISTRY: dict[str, dict[str, type]] = {
     "planar": {"default": DefaultController, "balance": BalanceController,
                "crouch-to-stand": CrouchToStand, "prone-to-kneel": ProneToKneel,
                "kneel-to-crouch": KneelToCrouch, "fall": Fall,
-               "supine-to-kneel": SupineToKneel},
+               "supine-to-kneel": SupineToKneel, "protective-step": ProtectiveStep,
+               "double-stance-to-crouch": DoubleStanceToCrouch},
     "skeleton": {"default": DefaultController, "balance": BalanceController},
 }
 
