@@ -1,26 +1,33 @@
-"""`protective-step`: when a push carries the body past its feet, a step catches it.
+"""`protective-step`: when a push carries the body past its toes or heels, a step catches it.
 
 The foot farther from the capture point of the linear inverted pendulum (where the COM
-would come to rest over it: COM x + its velocity / sqrt(g / COM height)) swings to just
-beyond that point, forward or backward as the body heads, placed in the world frame by
-leg inverse kinematics (`legs.PlanarLegs`) and re-aimed every step while it swings (never
-short of the farthest point seen). The stance hip holds the trunk upright. Once the foot
-is down the legs hold the landing posture. If the capture point is then inside the feet
-the step has done its job (double-stance-to-crouch gathers the feet up); if it is still
-beyond them the step reports failure and the new bid takes another step, with the other
-foot.
+would come to rest over it: COM x + its velocity / sqrt(g / COM height)) swings to
+`overshoot` beyond that point, forward or backward as the body heads, placed in the world
+frame by leg inverse kinematics (`legs.PlanarLegs`) and re-aimed every step while it
+swings, never short of the farthest point seen and at most `max_forward` (`max_backward`)
+from the stance foot. The stance hip turns the trunk upright; the stance ankle is soft,
+so the body rolls over the foot. Once the swing foot is down the front leg holds its
+landing posture while its hip rights the trunk, the rear foot keeps to the ground (it is
+drawn along as the body moves over the front foot), and the ankles keep the COM over the
+feet. Caught with the feet together, balance takes over; in a split stance,
+double-stance-to-crouch. If the capture point is still beyond the feet after
+`settle_time` the step reports failure, and the new bid takes another step with the other
+foot. The timings and gains were searched through the supervisor
+(`tools/tune_step.py`); see the README for how often it catches the figure.
 
-Pre-conditions: standing (pelvis above `min_height`, within `max_tilt_deg` of vertical, a
-  foot down) and the capture point beyond the feet by `min_outside` but within
-  `max_reach` of the nearer ankle (farther, a step cannot stop it: fall).
-Post-conditions: both feet flat on the ground (heel and toe), at least `landed_split` m apart, and the capture point
-  between the rear heel and the front toe.
-Expected performance: the trunk stays within `max_tilt_deg` + 15 deg of vertical, the
-  pelvis above `min_height` - 0.2 m, nothing but the feet touches the ground, the swing
-  foot lands within `swing_time` + 0.3 s, and, once it is down, the capture point is back
-  within `max_outside` of the feet within `settle_time` (else: step again).
+Pre-conditions: standing (a foot down, pelvis above `min_height`, within `max_tilt_deg` of
+  vertical) and the capture point beyond the feet by at least `min_outside` and at most
+  `max_start_outside` (farther, one step was not seen to catch the figure on the tuning
+  pushes, so the fall controller takes it), within `max_reach` of the nearer ankle.
+Post-conditions: caught: both feet on the ground, together or apart, the COM inside their
+  support by 1 cm and slower than `settled_speed`, the pelvis within `settled_tilt_deg` of
+  vertical and turning slower than `settled_pitch_rate`.
+Expected performance: the pelvis within `max_tilt_deg` + 15 deg of vertical and above
+  `min_height` - 0.2 m, nothing but the feet on the ground, the swing foot down within
+  `swing_time` + 0.3 s, once down the capture point back within `max_outside` of the feet
+  after `settle_time` s, and caught within `time_limit` s.
 Nominal state: standing at the equilibrium lean, moving forward at `nominal_speed` (the
-  capture point beyond the toes: a medium push).
+  capture point beyond the toes, as after a medium push).
 """
 
 from __future__ import annotations
@@ -48,12 +55,10 @@ class ProtectiveStepConfig:
     max_tilt_deg: float = 25.0
     min_outside: float = 0.02  # m: capture point beyond the toe or heel
     max_reach: float = 0.8  # m: capture point from the nearer ankle
-    # m: capture point beyond the toes (heels) past which one step has not been seen to
-    # catch the figure (tools/tune_step.py's pushes), so the fall controller takes over
-    max_outside_forward: float = 0.11
-    max_outside_backward: float = 0.11
+    max_start_outside: float = 0.11  # m: capture point beyond the feet
     swing_time: float = 0.32  # s
-    reach_share: float = 0.99  # the foot's target is over the landing point by this share of it
+    reach_share: float = 0.99  # share of the swing by which the foot's target is over
+    # the landing point
     clearance: float = 0.1  # m: swing ankle lift at mid-swing
     overshoot: float = 0.1  # m: land this far beyond the capture point
     max_forward: float = 0.5  # m: landing, from the stance ankle
@@ -98,12 +103,6 @@ def feet_extent(sensors):
     """Rear heel and front toe x of both feet, touching or not."""
     v = sensors.support_vertices[:, 0]
     return jnp.min(v), jnp.max(v)
-
-
-def feet_flat(sensors) -> jax.Array:
-    """Heel and toe of both feet on the ground (a scuffing swing foot is not a landing)."""
-    v = sensors.support_valid
-    return (v[0] | v[1]) & (v[2] | v[3]) & (v[4] | v[5]) & (v[6] | v[7])
 
 
 def capture_outside(sensors) -> jax.Array:
@@ -153,13 +152,11 @@ class ProtectiveStep(Controller):
         cp = capture_point(sensors)
         nearest = jnp.minimum(jnp.abs(cp - left), jnp.abs(cp - right))
         outside = capture_outside(sensors)
-        heel, toe = feet_extent(sensors)
-        forward = cp > 0.5 * (heel + toe)
-        too_far = jnp.where(forward, c.max_outside_forward, c.max_outside_backward)
         return soft_min(sign_margin(contacts.foot_l | contacts.foot_r),
                         (sensors.pelvis_pos[2] - c.min_height) / 0.1,
                         upright_margin(sensors, c.max_tilt_deg),
-                        (outside - c.min_outside) / 0.05, (too_far - outside) / 0.05,
+                        (outside - c.min_outside) / 0.05,
+                        (c.max_start_outside - outside) / 0.05,
                         (c.max_reach - nearest) / 0.1)
 
     def post(self, sensors, state):

@@ -226,6 +226,22 @@ def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
     assert "/bids/margin/balance rows=4000" in summary.replace("  ", " ")
 
 
+@pytest.mark.parametrize("force, direction", [(160.0, 0.0)])
+def test_a_medium_push_is_caught_by_a_protective_step(planar, repertoire, force, direction):
+    from mjx_compose.scenarios import pelvis_push, ended_balanced
+
+    repertoire.reset(*poses.standing_state(planar))
+    record = repertoire.run(5.0, pelvis_push(planar, force, direction))
+    chain = [link["controller"] for link in record.chain()]
+    assert chain == ["balance", "protective-step", "balance"], chain  # no fall
+    step = record.chain()[1]
+    a = record.arrays()
+    during = (a["time"] >= step["start"]) & (a["time"] <= step["end"])
+    feet_x = a["support"][during][:, [0, 4], 0]  # left and right heel
+    assert np.ptp(feet_x, axis=0).max() > 0.2  # a foot really stepped
+    assert ended_balanced(record)
+
+
 @pytest.mark.parametrize("force, direction, get_up", [
     (350.0, 0.0, "prone-to-kneel"),  # forward: lands on hands and knees, then the chest
     (BACKWARD_PUSH_N, 180.0, "supine-to-kneel"),  # backward: lies back, rolls over
