@@ -17,8 +17,8 @@ foot. The timings and gains were searched through the supervisor
 
 Pre-conditions: standing (a foot down, pelvis above `min_height`, within `max_tilt_deg` of
   vertical) and the capture point beyond the feet by at least `min_outside` and at most
-  `max_start_outside` (farther, one step was not seen to catch the figure on the tuning
-  pushes, so the fall controller takes it), within `max_reach` of the nearer ankle.
+  `max_start_forward` ahead (`max_start_backward` behind: 0, no steps back; see the
+  config), within `max_reach` of the nearer ankle.
 Post-conditions: caught: both feet on the ground, together or apart, the COM inside their
   support by 1 cm and slower than `settled_speed`, the pelvis within `settled_tilt_deg` of
   vertical and turning slower than `settled_pitch_rate`.
@@ -55,7 +55,11 @@ class ProtectiveStepConfig:
     max_tilt_deg: float = 25.0
     min_outside: float = 0.02  # m: capture point beyond the toe or heel
     max_reach: float = 0.8  # m: capture point from the nearer ankle
-    max_start_outside: float = 0.11  # m: capture point beyond the feet
+    # m: capture point beyond the toes (heels) when the step may start: farther, one step
+    # was not seen to catch the figure (and a step back that lands in a split is followed
+    # by a squat that falls back), so the fall controller takes the figure
+    max_start_forward: float = 0.07
+    max_start_backward: float = 0.0
     swing_time: float = 0.32  # s
     reach_share: float = 0.99  # share of the swing by which the foot's target is over
     # the landing point
@@ -152,11 +156,13 @@ class ProtectiveStep(Controller):
         cp = capture_point(sensors)
         nearest = jnp.minimum(jnp.abs(cp - left), jnp.abs(cp - right))
         outside = capture_outside(sensors)
+        heel, toe = feet_extent(sensors)
+        limit = jnp.where(cp > 0.5 * (heel + toe), c.max_start_forward, c.max_start_backward)
         return soft_min(sign_margin(contacts.foot_l | contacts.foot_r),
                         (sensors.pelvis_pos[2] - c.min_height) / 0.1,
                         upright_margin(sensors, c.max_tilt_deg),
                         (outside - c.min_outside) / 0.05,
-                        (c.max_start_outside - outside) / 0.05,
+                        (limit - outside) / 0.05,
                         (c.max_reach - nearest) / 0.1)
 
     def post(self, sensors, state):
