@@ -36,12 +36,11 @@ import numpy as np
 
 from controllers import poses
 from controllers.legs import PlanarLegs
-from controllers.protective_step import capture_outside, capture_point
+from controllers.protective_step import capture_point, feet_extent
 from mjx_compose import fused
 from mjx_compose.controller import (Controller, ankle_com_offset, both_feet_down, horizontal,
                                     sign_margin, soft_min, upright_margin)
 from mjx_compose.physics import Command, joint_angles
-from mjx_compose.sensors import feet_margin
 
 
 @dataclass(frozen=True)
@@ -116,13 +115,18 @@ class DoubleStanceToCrouch(Controller):
         c = self.config
         left, right = self._ankle_xs(sensors)
         h = sensors.pelvis_pos[2]
+        # Both from the feet's extent (one reduction, shared with protective-step's): the
+        # COM's margin to the whole feet, and how far the capture point lies beyond them.
+        heel, toe = feet_extent(sensors)
+        x, cp = sensors.com_pos[0], capture_point(sensors)
+        within_feet = jnp.minimum(x - heel, toe - x)
+        outside = jnp.maximum(cp - toe, heel - cp)
         return soft_min(sign_margin(both_feet_down(sensors)),
                         (jnp.abs(right - left) - c.min_split) / 0.05,
                         (h - c.min_height) / 0.1, (c.max_height - h) / 0.1,
                         upright_margin(sensors, c.max_tilt_deg),
                         (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed,
-                        (feet_margin(self.model, sensors) + 0.05) / 0.05,
-                        (c.max_outside - capture_outside(sensors)) / 0.05)
+                        (within_feet + 0.05) / 0.05, (c.max_outside - outside) / 0.05)
 
     def post(self, sensors, state):
         c = self.config
