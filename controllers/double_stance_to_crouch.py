@@ -158,8 +158,9 @@ class DoubleStanceToCrouch(Controller):
         lead_x = jnp.where(lead_right, feet[1], feet[0])
         trail_x = jnp.where(lead_right, feet[0], feet[1])
 
-        # The hip moves over the lead foot and down, on a trajectory the legs track with
-        # both feet where they were: a closed-chain shift of the weight.
+        # The COM follows a smooth path to over the lead foot while the hip goes down: the
+        # hip's target is nudged by the COM's error, and the legs reach from it to both feet
+        # where they were, so they push the body there as a closed chain.
         shift = jnp.clip(memory.elapsed / c.catch_time, 0.0, 1.0)
         shift = shift * shift * (3.0 - 2.0 * shift)
         com_start = jnp.where(first, sensors.com_pos[0], memory.com_start)

@@ -226,12 +226,13 @@ def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
     assert "/bids/margin/balance rows=4000" in summary.replace("  ", " ")
 
 
-@pytest.mark.parametrize("force, direction", [(160.0, 0.0)])
-def test_a_medium_push_is_caught_by_a_protective_step(planar, repertoire, force, direction):
+def test_a_medium_push_is_caught_by_a_protective_step(planar, repertoire):
     from mjx_compose.scenarios import pelvis_push, ended_balanced
 
+    # 160 N forward: balance holds for a while, then the figure topples slowly over its
+    # toes (the kind of topple the step starts for).
     repertoire.reset(*poses.standing_state(planar))
-    record = repertoire.run(5.0, pelvis_push(planar, force, direction))
+    record = repertoire.run(5.0, pelvis_push(planar, 160.0, 0.0))
     chain = [link["controller"] for link in record.chain()]
     assert chain == ["balance", "protective-step", "balance"], chain  # no fall
     step = record.chain()[1]
