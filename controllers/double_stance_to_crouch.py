@@ -107,13 +107,9 @@ class DoubleStanceToCrouch(Controller):
                             jnp.zeros(2, jnp.float32), zero, jnp.zeros(self.model.nu, jnp.float32),
                             zero)
 
-    def _ankle_xs(self, sensors):
-        heel = self.legs.heel_x
-        return sensors.support_vertices[0, 0] - heel, sensors.support_vertices[4, 0] - heel
-
     def pre(self, sensors, state):
         c = self.config
-        left, right = self._ankle_xs(sensors)
+        left, right = self.legs.sensed_ankles_x(sensors)
         h = sensors.pelvis_pos[2]
         # Both from the feet's extent (one reduction, shared with protective-step's): the
         # COM's margin to the whole feet, and how far the capture point lies beyond them.
@@ -130,7 +126,7 @@ class DoubleStanceToCrouch(Controller):
 
     def post(self, sensors, state):
         c = self.config
-        left, right = self._ankle_xs(sensors)
+        left, right = self.legs.sensed_ankles_x(sensors)
         h = sensors.pelvis_pos[2]
         return (both_feet_down(sensors) & (jnp.abs(right - left) < c.together)
                 & (sensors.com_margin > 0.01) & (h > 0.3) & (h < 0.85)
@@ -148,8 +144,7 @@ class DoubleStanceToCrouch(Controller):
         c, legs = self.config, self.legs
         angles = joint_angles(self.model, state.qpos)
         first = memory.elapsed == 0.0
-        left, _ = legs.ankle_position(state.qpos, angles, "l")
-        right, _ = legs.ankle_position(state.qpos, angles, "r")
+        left, right = legs.ankles_x(state.qpos, angles)
         cp = capture_point(sensors)
         lead_right = jnp.where(first, jnp.abs(right - cp) < jnp.abs(left - cp), memory.lead_right)
         feet = jnp.where(first, jnp.stack([left, right]), memory.feet)

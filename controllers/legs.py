@@ -52,6 +52,17 @@ class PlanarLegs:
         return (hx - self.thigh * jnp.sin(thigh) - self.shank * jnp.sin(shank),
                 hz - self.thigh * jnp.cos(thigh) - self.shank * jnp.cos(shank))
 
+    def ankles_x(self, qpos, angles):
+        """Left and right ankle x from the joint angles."""
+        return (self.ankle_position(qpos, angles, "l")[0],
+                self.ankle_position(qpos, angles, "r")[0])
+
+    def sensed_ankles_x(self, sensors):
+        """Left and right ankle x from the sensed heel points (`Sensors.support_vertices`
+        lists heel_l, toe_l, heel_r, toe_r, two points each)."""
+        v = sensors.support_vertices
+        return v[0, 0] - self.heel_x, v[4, 0] - self.heel_x
+
     def reach(self, pitch, dx, dz):
         """(hip, knee, ankle) joint angles that put the ankle at (dx, dz) from the hip with
         the sole level, the knee bending forward; out of reach, as close as the leg goes."""

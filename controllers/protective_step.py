@@ -146,13 +146,9 @@ class ProtectiveStep(Controller):
         return StepMemory(no, zero, zero, zero, zero, no, zero,
                           jnp.zeros(self.model.nu, jnp.float32), zero)
 
-    def _ankles_x(self, sensors):
-        heel = self.legs.heel_x
-        return sensors.support_vertices[0, 0] - heel, sensors.support_vertices[4, 0] - heel
-
     def pre(self, sensors, state):
         c, contacts = self.config, sensors.contacts
-        left, right = self._ankles_x(sensors)
+        left, right = self.legs.sensed_ankles_x(sensors)
         cp = capture_point(sensors)
         nearest = jnp.minimum(jnp.abs(cp - left), jnp.abs(cp - right))
         outside = capture_outside(sensors)
@@ -189,8 +185,7 @@ class ProtectiveStep(Controller):
         c, legs = self.config, self.legs
         angles = joint_angles(self.model, state.qpos)
         first = memory.elapsed == 0.0
-        left, _ = legs.ankle_position(state.qpos, angles, "l")
-        right, _ = legs.ankle_position(state.qpos, angles, "r")
+        left, right = legs.ankles_x(state.qpos, angles)
         cp = capture_point(sensors)
         swing_right = jnp.where(first, jnp.abs(right - cp) >= jnp.abs(left - cp),
                                 memory.swing_right)
