@@ -151,8 +151,8 @@ class ProtectiveStep(Controller):
         left, right = self.legs.sensed_ankles_x(sensors)
         cp = capture_point(sensors)
         nearest = jnp.minimum(jnp.abs(cp - left), jnp.abs(cp - right))
-        outside = capture_outside(sensors)
         heel, toe = feet_extent(sensors)
+        outside = jnp.maximum(cp - toe, heel - cp)
         limit = jnp.where(cp > 0.5 * (heel + toe), c.max_start_forward, c.max_start_backward)
         return soft_min(sign_margin(contacts.foot_l | contacts.foot_r),
                         (sensors.pelvis_pos[2] - c.min_height) / 0.1,
@@ -244,7 +244,8 @@ class ProtectiveStep(Controller):
         """The front leg holds its landing posture, its hip turning the trunk toward `trunk`
         pitch; the rear foot keeps to the ground (`rear`: its leg's joint targets)."""
         hip = self.legs.hip[front_side]
-        target = landed.at[hip].set(angles[hip] + self.config.righting * (pitch - trunk))
+        righted = angles[hip] + self.config.righting * (pitch - trunk)
+        target = fused.set_at(landed, [hip], righted[None])
         return fused.set_at(target, self._leg[rear_side], rear)
 
     def nominal_state(self, model=None):

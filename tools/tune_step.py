@@ -2,17 +2,20 @@
 supervisor, the way their defaults were found.
 
 A candidate runs the whole planar repertoire (manual pre-conditions) on a grid of pushes
-that balance alone cannot hold (forward and backward, 0.2 s at 0.5 s, as in the
-benchmark) and scores by how many end held by balance for `HOLD` s within `SECONDS` s
-without the fall controller ever taking over: recovered on its feet. Ties go to the
-faster mean recovery (a failure counts `SECONDS`).
+from about the most balance alone holds upward (forward and backward, 0.2 s at 0.5 s, as
+in the benchmark) and scores by how many end held by balance for `HOLD` s within
+`SECONDS` s without the fall controller ever taking over: recovered on its feet. Ties go
+to the faster mean recovery (a failure counts `SECONDS`). The defaults were searched
+while a step could start for any capture point within reach; its start region was
+narrowed afterwards on held-out pushes (see the README), so with today's defaults most
+of the grid goes straight to the fall controller.
 
     python tools/tune_step.py score                       # the defaults
     python tools/tune_step.py search --iterations 60 --out step.json
     python tools/tune_step.py score --config step.json
 
-Only fields that the step's pre-condition does not read are tuned, so a candidate
-recompiles one controller's tick per worker. Two worker processes (one per core).
+Only fields that no pre-condition reads are tuned, so a candidate recompiles just the
+two tuned controllers' ticks per worker. Two worker processes (one per core).
 """
 
 from __future__ import annotations
