@@ -74,7 +74,7 @@ def default_config() -> DoubleStanceToCrouchConfig:
 class GatherMemory(NamedTuple):
     lead_right: jax.Array  # bool: the right foot leads
     feet: jax.Array  # (2,) left and right ankle x at activation
-    hip_start: jax.Array  # (2,) hip x, z at activation
+    hip_height_start: jax.Array  # hip z at activation
     com_start: jax.Array  # COM x at activation
     crouch_start: jax.Array  # joint targets when the crouch blend began
     elapsed: jax.Array
@@ -103,9 +103,8 @@ class DoubleStanceToCrouch(Controller):
 
     def init_memory(self, joint_angles=None):
         zero = jnp.zeros((), jnp.float32)
-        return GatherMemory(jnp.zeros((), bool), jnp.zeros(2, jnp.float32),
-                            jnp.zeros(2, jnp.float32), zero, jnp.zeros(self.model.nu, jnp.float32),
-                            zero)
+        return GatherMemory(jnp.zeros((), bool), jnp.zeros(2, jnp.float32), zero, zero,
+                            jnp.zeros(self.model.nu, jnp.float32), zero)
 
     def pre(self, sensors, state):
         c = self.config
@@ -149,7 +148,7 @@ class DoubleStanceToCrouch(Controller):
         lead_right = jnp.where(first, jnp.abs(right - cp) < jnp.abs(left - cp), memory.lead_right)
         feet = jnp.where(first, jnp.stack([left, right]), memory.feet)
         hip_now = jnp.stack(legs.hip_position(state.qpos))
-        hip_start = jnp.where(first, hip_now, memory.hip_start)
+        hip_z0 = jnp.where(first, hip_now[1], memory.hip_height_start)
         lead_x = jnp.where(lead_right, feet[1], feet[0])
         trail_x = jnp.where(lead_right, feet[0], feet[1])
 
@@ -164,7 +163,7 @@ class DoubleStanceToCrouch(Controller):
         nudge = jnp.clip(c.com_gain * (com_goal - sensors.com_pos[0])
                          - c.com_damping * sensors.com_vel[0], -0.15, 0.15)
         hip = jnp.stack([hip_now[0] + nudge,
-                         hip_start[1] + shift * (legs.sole + c.hip_height - hip_start[1])])
+                         hip_z0 + shift * (legs.sole + c.hip_height - hip_z0)])
         s = jnp.clip((memory.elapsed - c.catch_time) / c.gather_time, 0.0, 1.0)
         ease = s * s * (3.0 - 2.0 * s)
         ground = legs.sole - 0.01
@@ -186,7 +185,7 @@ class DoubleStanceToCrouch(Controller):
         # The ankles hold the COM over the feet once the weight is on the lead foot.
         gain = jnp.clip((memory.elapsed - c.catch_time) / 0.2 + 1.0, 0.0, 1.0)
         target = fused.add_at(target, self._ankles, gain * offset)
-        memory = GatherMemory(lead_right, feet, hip_start, com_start, start,
+        memory = GatherMemory(lead_right, feet, hip_z0, com_start, start,
                               memory.elapsed + self.model.dt)
         return Command(target, self._kp, self._kd, jnp.zeros_like(target)), memory
 

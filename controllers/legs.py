@@ -72,13 +72,3 @@ class PlanarLegs:
         beta = jnp.arccos(jnp.clip((l1 * l1 + d * d - l2 * l2) / (2 * l1 * d), -1, 1))
         thigh = jnp.arctan2(-dx, -dz) - beta
         return thigh - pitch, knee, -(thigh + knee)
-
-    def stance(self, pitch, hip, ankles):
-        """Joint targets (hip, knee, ankle per side, as a dict of actuator index -> angle)
-        that hold both ankles at `ankles[side] = (x, z)` with the hip at `hip = (x, z)`
-        and the pelvis at `pitch`: PD servos tracking them push the pelvis toward there."""
-        targets = {}
-        for side, (x, z) in ankles.items():
-            h, k, a = self.reach(pitch, x - hip[0], z - hip[1])
-            targets.update({self.hip[side]: h, self.knee[side]: k, self.ankle[side]: a})
-        return targets
