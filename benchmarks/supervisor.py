@@ -1,23 +1,26 @@
 """Push-recovery under the supervisor: how often the planar robot ends upright and balanced,
-by push band, with manual (and, if given, learned) pre-conditions; the real-time factor and
-the cost of one bid, and the same run's physics alone in MuJoCo C (`mujoco.rollout`) as
-the peer. Writes benchmarks/results/supervisor.json.
+by push band, with manual (and, if given, learned) pre-conditions; the real-time factor,
+the cost of one tick and of the bid inside it, and the same run's physics alone in
+MuJoCo C (`mujoco.rollout`) as the peer. Writes benchmarks/results/supervisor.json.
 
     python benchmarks/supervisor.py [--runs 100] [--preconditions runs/demo/preconditions]
 
 A run stops early once balance has held the figure with its pre-conditions true for 0.5 s
 after the push; otherwise it lasts 10 s. The real-time factor counts stepping only (the
-one compile per supervisor is excluded and reported separately).
+one compile per supervisor is excluded and reported separately, and 2 s of standing
+after it run untimed: the first steps after a compile run slower).
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import functools
 import json
 import pathlib
 import time
 
+import jax
 import numpy as np
 
 import mjx_compose  # noqa: F401
@@ -30,6 +33,7 @@ from mjx_compose.supervisor import Supervisor
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "supervisor.json"
 SECONDS, HOLD = 10.0, 0.5
+WARM_SECONDS = 2.0
 
 
 def recover(supervisor: Supervisor, model, force: float, direction: float) -> tuple[bool, float]:
@@ -59,17 +63,35 @@ def bench_bands(supervisor: Supervisor, model, runs: int) -> dict:
     return out
 
 
-def bid_cost_us(supervisor: Supervisor, repeats: int = 20000) -> dict:
-    margins = np.linspace(-1, 1, len(supervisor.names))
-    start = time.perf_counter()
-    for _ in range(repeats):
-        supervisor.choose(supervisor.eligibility(margins, 1.0, None))
-    bid = (time.perf_counter() - start) / repeats * 1e6
-    start = time.perf_counter()
-    for _ in range(2000):
-        supervisor._call(supervisor.active, False)
-    tick = (time.perf_counter() - start) / 2000 * 1e6
-    return {"bid_us": round(bid, 2), "tick_us": round(tick, 1)}
+def tick_and_bid_us(supervisor: Supervisor, repeats: int = 2000, rounds: int = 7) -> dict:
+    """One tick of the active controller (sensors, every manual margin, the controller),
+    and one bid, in us (median over rounds). With manual pre-conditions the bid is part of
+    the tick: its cost is the tick compiled with `decide` minus without, timed in
+    alternating rounds. With learned ones it is a program of its own (the SVM values and
+    the bid on them), timed alone."""
+    index = supervisor.active
+    sensed, flat = (v.copy() for v in supervisor._pack_input[index](supervisor.memories[index]))
+    tick = supervisor._tick(index)
+
+    def per_call(fn, *args) -> float:
+        start = time.perf_counter()
+        for _ in range(repeats):
+            jax.block_until_ready(fn(*args))
+        return (time.perf_counter() - start) / repeats * 1e6
+
+    ticks, bids = [], []
+    if supervisor._learned is not None:
+        handover = tick(sensed, flat)[1]
+        for _ in range(rounds):
+            ticks.append(per_call(tick, sensed, flat))
+            bids.append(per_call(supervisor._learned_bid, handover))
+    else:
+        without_bid = jax.jit(functools.partial(supervisor._tick_impl, index, bid=False))
+        for _ in range(rounds):
+            ticks.append(per_call(tick, sensed, flat))
+            bids.append(ticks[-1] - per_call(without_bid, sensed, flat))
+    return {"bid_us": round(float(np.median(bids)), 2),
+            "tick_us": round(float(np.median(ticks)), 1)}
 
 
 def physics_peer(supervisor: Supervisor, model, seconds: float = 5.0) -> dict:
@@ -122,10 +144,11 @@ def main() -> None:
         supervisor.reset(*poses.standing_state(model))
         supervisor.warm_up()
         compile_s = time.perf_counter() - start
+        supervisor.run(WARM_SECONDS)  # first steps after a compile run slower; not timed
         print(f"{label} pre-conditions ({', '.join(sorted(learned)) or 'all manual'}):")
         results[label] = {"learned": sorted(learned), "compile_s": round(compile_s, 2),
                           "bands": bench_bands(supervisor, model, args.runs),
-                          **bid_cost_us(supervisor), **physics_peer(supervisor, model)}
+                          **tick_and_bid_us(supervisor), **physics_peer(supervisor, model)}
         r = results[label]
         print(f"   one bid {r['bid_us']} us, one tick {r['tick_us']} us; MuJoCo C alone on the "
               f"same run: real-time factor {r['mujoco_c_real_time_factor']} (supervisor / C: "

@@ -131,7 +131,7 @@ class BalanceController(Controller):
 
     def _com_error(self, sensors):
         # No foot down: no error (the centre would be the COM itself).
-        touching = jnp.any(sensors.support_valid)
+        touching = fused.any(sensors.support_valid)
         feet = jnp.where(touching, support_centre(sensors), sensors.com_pos[:2] - self._com_rest)
         return sensors.com_pos[:2] - feet - self._com_rest
 

@@ -106,7 +106,7 @@ def capture_point(sensors) -> jax.Array:
 def feet_extent(sensors):
     """Rear heel and front toe x of both feet, touching or not."""
     v = sensors.support_vertices[:, 0]
-    return jnp.min(v), jnp.max(v)
+    return fused.amin(v), fused.amax(v)
 
 
 def capture_outside(sensors) -> jax.Array:

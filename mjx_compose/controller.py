@@ -67,7 +67,10 @@ class Controller:
 
 def soft_min(*margins) -> jax.Array:
     """Margin of a conjunction: the smallest of the individual margins."""
-    return jnp.min(jnp.stack([jnp.asarray(m, jnp.float32) for m in margins]))
+    out = jnp.asarray(margins[0], jnp.float32)
+    for m in margins[1:]:
+        out = jnp.minimum(out, jnp.asarray(m, jnp.float32))
+    return out
 
 
 def upright_margin(sensors: Sensors, max_tilt_deg: float) -> jax.Array:

@@ -95,7 +95,7 @@ def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push
         supervisor.step()
         if supervisor.diverged:
             return False, t
-        holding = supervisor.active == balance and supervisor.record.margin[-1][balance] > 0
+        holding = supervisor.active == balance and supervisor.margins[balance] > 0
         held_since = (held_since if held_since is not None else t) if holding else None
         if held_since is not None and t > after and t - held_since >= hold:
             return True, t
@@ -141,7 +141,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     wall = time.perf_counter() - start
     if bar is not None:
         bar.close()
-    simulated = float(record.time[-1] + model.dt) if record.time else 0.0
+    simulated = len(record) * model.dt
     result = {
         "model": model_name, "scenario": scenario, "seed": seed,
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),

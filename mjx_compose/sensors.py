@@ -84,7 +84,8 @@ def contact_flags(model: Model, sensordata) -> Contacts:
     """Which parts touch the ground: a part touches when any of its end-sphere points is
     within `CONTACT_DISTANCE` of the floor. One gather and one reduction for all parts
     (not one per part): on the CPU each separate reduction is a kernel launch, and the
-    supervisor pays for every launch each step."""
+    supervisor pays for every launch each step. (Slices and elementwise ors instead: XLA
+    then kept many of the shared intermediates in kernels of their own, 30 more.)"""
     z, radii, members = _contact_table(model)
     touching = sensordata[z] - radii < CONTACT_DISTANCE
     padded = jnp.concatenate([touching, jnp.zeros(1, bool)])  # members pad with its index
@@ -109,9 +110,9 @@ def _contact_table(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def interval_margin(x, points, valid):
-    lo = jnp.min(jnp.where(valid, points[:, 0], jnp.inf))
-    hi = jnp.max(jnp.where(valid, points[:, 0], -jnp.inf))
-    return jnp.where(jnp.any(valid), jnp.minimum(x[0] - lo, hi - x[0]), NO_SUPPORT_MARGIN)
+    lo = fused.amin(jnp.where(valid, points[:, 0], jnp.inf))
+    hi = fused.amax(jnp.where(valid, points[:, 0], -jnp.inf))
+    return jnp.where(fused.any(valid), jnp.minimum(x[0] - lo, hi - x[0]), NO_SUPPORT_MARGIN)
 
 
 def _segment_distance(p, a, b):
@@ -164,9 +165,9 @@ def support_centre(sensors: "Sensors") -> jax.Array:
     """Horizontal centre of the touching heel/toe points (the COM's own projection when
     no foot touches)."""
     valid = sensors.support_valid
-    total = jnp.sum(jnp.where(valid[:, None], sensors.support_vertices[:, :2], 0.0), 0)
-    centre = total / jnp.maximum(jnp.sum(valid), 1)
-    return jnp.where(jnp.any(valid), centre, sensors.com_pos[:2])
+    total = fused.sum(jnp.where(valid, sensors.support_vertices[:, :2].T, 0.0))
+    centre = total / jnp.maximum(fused.sum(valid.astype(jnp.int32)), 1)
+    return jnp.where(fused.any(valid), centre, sensors.com_pos[:2])
 
 
 def feet_margin(model: Model, sensors: "Sensors") -> jax.Array:
@@ -183,13 +184,13 @@ def _translational_dofs(model: Model):
 
 def _root_linear(model: Model, generalized):
     idx = _translational_dofs(model)
-    values = generalized[np.maximum(idx, 0)]
+    values = fused.take(generalized, np.maximum(idx, 0))
     return jnp.where(jnp.asarray(idx >= 0), values, 0.0)
 
 
 def read(model: Model, data) -> Sensors:
     """All sensors of one figure from MJX or MuJoCo data (vmap for a batch)."""
-    external = data.xfrc_applied[:, :3].sum(axis=0)
+    external = fused.sum(data.xfrc_applied[:, :3].T)
     # Root translation rows of the equations of motion: M a_com = m g + contact + applied.
     com_acc = GRAVITY + (_root_linear(model, data.qfrc_constraint) + external) / model.total_mass
     return from_sensordata(model, data.sensordata, com_acc, _root_linear(model, data.qacc))

@@ -14,11 +14,15 @@ Each step (`Supervisor.step`):
 
 The controllers are the same objects the batched sampler runs. Each controller has its
 own jitted `tick`: it reads the sensors, evaluates every manual pre-condition and runs that
-controller's `act`, `post` and `expected`, and the learned pre-conditions (SVMs) on the
-sampler's feature vector, so a step costs one call. A tick takes the MjData fields it
-reads and its controller's memory as one float32 vector and returns its results and the
-new memory as one: on the CPU, per-call argument conversion and kernel launches, not
-arithmetic, are most of what a program this small costs.
+controller's `act`, `post` and `expected`, the learned pre-conditions (SVMs) on the
+sampler's feature vector, and the bid itself (who is eligible and who would win, from
+per-controller scores the host keeps: priority, boost, loop-guard and voluntary bars), so
+a step costs one call and the host only acts on the answer. A tick takes two float32
+vectors (the sensed MjData fields; qpos, qvel, the host's head and the controller's memory)
+and returns one (its results and the new memory), each small enough (`SMALL_BUFFER`) that
+XLA runs the program on the calling thread: on the CPU, per-call argument conversion,
+kernel launches and thread hand-offs, not arithmetic, are most of what a program this
+small costs.
 A learned margin replaces the manual one only within the region its training data
 covered (`SupervisorConfig.domain_limit`). Physics is MuJoCo C (`mj_step`), driven by the same PD
 servos and joint-limit springs as the MJX sampler (`physics.pd_torque`,
@@ -79,7 +83,9 @@ def parse_command(text: str) -> UserCommand:
 
 
 class MjState(NamedTuple):
-    """The MjData fields the sensors read, as arrays (the jitted tick's input)."""
+    """The MjData fields the sensors read (the jitted tick's input): the sensor outputs,
+    the root's first three rows of `qfrc_constraint` and `qacc` (its translations; all
+    `sensors.read` takes from them), and the pelvis force as the only applied one (1, 3)."""
 
     sensordata: np.ndarray
     qfrc_constraint: np.ndarray
@@ -88,88 +94,155 @@ class MjState(NamedTuple):
 
 
 class TickInput(NamedTuple):
-    """Everything a tick reads, unpacked inside the program from one float32 vector."""
+    """Everything a tick reads, unpacked inside the program from its two float32 vectors."""
 
     mj_state: MjState
     state: physics.State
     time_active: jax.Array  # s since the controller won
     reset: jax.Array  # start from fresh memory
+    scores: jax.Array  # (n,) bid scores; -inf: may not bid now
     memory: jax.Array  # the controller's memory, flattened (`ravel_pytree`)
 
 
-def _input_views(data: mujoco.MjData) -> list[np.ndarray]:
-    """The MjData fields a tick reads, as views (they follow the data as it steps)."""
-    return [data.sensordata, data.qfrc_constraint, data.qacc, data.xfrc_applied.reshape(-1),
-            data.qpos, data.qvel]
+# A tick takes two vectors and returns one (two with learned pre-conditions), for the
+# planar repertoire each at most this many float32s (tested). XLA's CPU runtime then runs
+# the program's kernels one after another on the calling thread (it does when every buffer
+# a kernel touches is at most 512 bytes) instead of handing them to its thread pool, which
+# for kernels this small costs more than the kernels: a tick takes about a third less time.
+# A bigger figure's tick is the same program, only slower.
+SMALL_BUFFER = 128
 
 
-def _input_sizes(mj: mujoco.MjModel, memory_size: int) -> list[int]:
-    return [mj.nsensordata, mj.nv, mj.nv, mj.nbody * 6, mj.nq, mj.nv, 1, 1, 1, memory_size]
+def _sensed_views(data: mujoco.MjData, pelvis_body: int) -> list[np.ndarray]:
+    """The MjData fields of `MjState`, as views (they follow the data as it steps)."""
+    return [data.sensordata, data.qfrc_constraint[:3], data.qacc[:3],
+            data.xfrc_applied[pelvis_body, :3]]
+
+
+def _input_sizes(mj: mujoco.MjModel, n: int, memory_size: int) -> tuple[list[int], list[int]]:
+    return [mj.nsensordata, 3, 3, 3], [mj.nq, mj.nv, 1, 1, 1, n, memory_size]
+
+
+class InputHead(NamedTuple):
+    """The host's part of a tick's input, shared by every controller's packer: the time,
+    the time since the active controller won, the reset flag, and each controller's bid
+    score (`Supervisor.scores`)."""
+
+    values: np.ndarray  # (3 + n,) float64
+
+    @classmethod
+    def blank(cls, n: int) -> "InputHead":
+        return cls(np.zeros(3 + n))
 
 
 class InputPacker:
-    """Packs the MjData fields a tick reads, the time, and a controller's flat memory into
-    one float32 vector, reusing its buffers (the tick has returned before the next pack)."""
+    """Packs a controller's tick input into one float32 buffer, reused (the tick has
+    returned before the next pack), and hands it over as the tick's two vectors: the
+    sensed fields (`_sensed_views`) and the state (qpos, qvel, the shared head, and the
+    controller's flat memory)."""
 
-    def __init__(self, data: mujoco.MjData, memory_size: int):
-        self.data, self.views = data, _input_views(data)
-        self.head = np.empty(3)
-        self.buffer = np.empty(sum(v.size for v in self.views) + 3 + memory_size, np.float32)
+    def __init__(self, data: mujoco.MjData, pelvis_body: int, head: InputHead,
+                 memory_size: int):
+        sensed = _sensed_views(data, pelvis_body)
+        self.views = [*sensed, data.qpos, data.qvel, head.values]
+        self.buffer = np.empty(sum(v.size for v in self.views) + memory_size, np.float32)
+        split = sum(v.size for v in sensed)
+        self.sensed, self.state = self.buffer[:split], self.buffer[split:]
 
-    def __call__(self, time_active: float, reset: bool, memory: np.ndarray) -> np.ndarray:
-        head = self.head
-        head[0], head[1], head[2] = self.data.time, time_active, reset
-        return np.concatenate([*self.views, head, memory], out=self.buffer,
-                              casting="same_kind")
+    def __call__(self, memory: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        np.concatenate([*self.views, memory], out=self.buffer, casting="same_kind")
+        return self.sensed, self.state
 
 
-def unpack_input(mj: mujoco.MjModel, flat: jax.Array, memory_size: int) -> TickInput:
-    ends = np.cumsum(_input_sizes(mj, memory_size))
-    (sensordata, qfrc_constraint, qacc, xfrc, qpos, qvel, time, time_active,
-     reset, memory) = jnp.split(flat, ends[:-1])
-    mj_state = MjState(sensordata, qfrc_constraint, qacc, xfrc.reshape(mj.nbody, 6))
+def unpack_input(mj: mujoco.MjModel, sensed: jax.Array, flat_state: jax.Array, n: int,
+                 memory_size: int) -> TickInput:
+    sensed_sizes, state_sizes = _input_sizes(mj, n, memory_size)
+    sensordata, qfrc_constraint, qacc, force = jnp.split(sensed, np.cumsum(sensed_sizes)[:-1])
+    (qpos, qvel, time, time_active, reset, scores,
+     memory) = jnp.split(flat_state, np.cumsum(state_sizes)[:-1])
+    mj_state = MjState(sensordata, qfrc_constraint, qacc, force[None])
     return TickInput(mj_state, physics.State(qpos, qvel, time[0]), time_active[0],
-                     reset[0] > 0.5, memory)
+                     reset[0] > 0.5, scores, memory)
+
+
+def _actuated_view(qfrc: np.ndarray, dofs: np.ndarray):
+    """Where the actuated joints' torques go in `qfrc`: a view when they are contiguous."""
+    if np.array_equal(dofs, np.arange(dofs[0], dofs[0] + len(dofs))):
+        return qfrc[dofs[0]:dofs[0] + len(dofs)]
+    return _Scattered(qfrc, dofs)
+
+
+class _Scattered(NamedTuple):
+    qfrc: np.ndarray
+    dofs: np.ndarray
+
+    def __setitem__(self, key, values) -> None:
+        self.qfrc[self.dofs] = values
 
 
 class TickOut(NamedTuple):
-    """What one tick decides, unpacked on the host from the single vector it returns."""
+    """One tick's answer, unpacked on the host (for tests and tools; `Supervisor.step`
+    reads the vector directly)."""
 
     margins: np.ndarray  # (n,) every controller's pre-condition margin
+    eligible: np.ndarray  # (n,) bool: who may win a bid now
+    winner: int  # who would win a bid now
     ok: bool  # the active controller's expected performance holds
     done: bool  # the active controller's post-conditions hold
     ctrl: np.ndarray  # PD torques
-    qfrc: np.ndarray  # joint-limit spring torques
-    flat: np.ndarray  # the vector up to the memory (the sensed fields are read back from it)
+    springs: np.ndarray  # joint-limit spring torques on the actuated joints
     memory: np.ndarray  # the controller's new memory, flattened
 
 
-# The tick's output vector: decisions first, then what the recording shows.
-_SENSED_SHAPES = {"com_pos": (3,), "com_margin": (), "support": (8, 3), "support_valid": (8,),
+# The tick's output vector: decisions first, then what the recording shows, then memory.
+_SENSED_SHAPES = {"com_pos": (3,), "com_margin": (), "support": (8, 2), "support_valid": (8,),
                   "contacts": (len(sensing.Contacts._fields),)}
 
 
-def _pack(margins, ok, done, ctrl, qfrc, obs: sensing.Sensors, memory) -> jax.Array:
-    parts = [margins, ok, done, ctrl, qfrc, obs.com_pos, obs.com_margin,
-             obs.support_vertices, obs.support_valid, jnp.stack(list(obs.contacts)), memory]
+def _pack(decision, ctrl, springs, state: physics.State, obs: sensing.Sensors,
+          memory) -> jax.Array:
+    # The support points lie on the ground: their heights (0) are left out.
+    parts = [*decision, ctrl, springs, state.time, state.qpos, obs.com_pos, obs.com_margin,
+             obs.support_vertices[:, :2], obs.support_valid, jnp.stack(list(obs.contacts)),
+             memory]
     return jnp.concatenate([jnp.ravel(jnp.asarray(p, jnp.float32)) for p in parts])
 
 
 @functools.cache
-def tick_layout(n: int, nu: int, nv: int) -> dict[str, slice]:
+def tick_layout(n: int, nu: int, nq: int) -> dict[str, slice]:
     """Where each field sits in the tick's output vector (`_pack`'s order; the
-    controller's memory follows)."""
-    sizes = {"margins": n, "ok": 1, "done": 1, "ctrl": nu, "qfrc": nv,
+    controller's memory follows from `layout["memory"].start`)."""
+    sizes = {"margins": n, "eligible": n, "winner": 1, "ok": 1, "done": 1, "ctrl": nu,
+             "springs": nu, "time": 1, "qpos": nq,
              **{k: int(np.prod(shape)) for k, shape in _SENSED_SHAPES.items()}}
     ends = np.cumsum(list(sizes.values()))
-    return {k: slice(int(e - size), int(e)) for (k, size), e in zip(sizes.items(), ends)}
+    layout = {k: slice(int(e - size), int(e)) for (k, size), e in zip(sizes.items(), ends)}
+    layout["memory"] = slice(int(ends[-1]), None)
+    return layout
 
 
-def _unpack(flat: np.ndarray, layout: dict[str, slice]) -> TickOut:
-    end = layout["contacts"].stop
-    return TickOut(flat[layout["margins"]].copy(), bool(flat[layout["ok"]][0]),
-                   bool(flat[layout["done"]][0]), flat[layout["ctrl"]], flat[layout["qfrc"]],
-                   flat[:end], flat[end:])
+def _unpack(flat: np.ndarray, decision: np.ndarray, layout: dict[str, slice]) -> TickOut:
+    return TickOut(decision[layout["margins"]].copy(), decision[layout["eligible"]] > 0.5,
+                   int(decision[layout["winner"]][0]), bool(flat[layout["ok"]][0] > 0.5),
+                   bool(flat[layout["done"]][0] > 0.5), flat[layout["ctrl"]],
+                   flat[layout["springs"]], flat[layout["memory"]])
+
+
+def decide(index: int, default_index: int, sustains: bool, margins, scores, ok, done):
+    """The bid, as the tick computes it for active controller `index`: who is eligible
+    (pre-conditions hold and the host's score is not -inf; the active controller not after
+    it failed, and always after it succeeded if it `sustains`), and who wins (highest
+    score, ties to the controller listed first, `default_index` when nobody is eligible).
+    Unrolled over the handful of controllers: on the CPU every reduction is a kernel."""
+    allowed = (margins > 0) & (scores > -jnp.inf)
+    is_self = np.arange(margins.shape[0]) == index
+    own = (done & ok & sustains) | (fused.any(allowed & is_self) & ok)
+    eligible = jnp.where(is_self, own, allowed)
+    winner, best = jnp.int32(default_index), jnp.float32(-jnp.inf)
+    for i in range(margins.shape[0]):
+        better = eligible[i] & (scores[i] > best)
+        winner, best = jnp.where(better, i, winner), jnp.where(better, scores[i], best)
+    return margins, eligible, winner, ok, done
 
 
 class Event(NamedTuple):
@@ -180,38 +253,49 @@ class Event(NamedTuple):
 
 @dataclasses.dataclass
 class Record:
-    """What happened each step (leading axis: step)."""
+    """What happened each step: the tick's output (time, qpos and the sensed fields, at
+    `layout`), the margins and eligibility the bid saw, whether a bid ran, and who was
+    active after it."""
 
     names: list
     priorities: np.ndarray  # (n,)
-    layout: dict  # where the sensed fields sit in a tick's output (`tick_layout`)
-    time: list = dataclasses.field(default_factory=list)
-    margin: list = dataclasses.field(default_factory=list)  # (n,) per step
-    eligible: list = dataclasses.field(default_factory=list)  # (n,) per step
+    layout: dict  # where each field sits in a tick's output (`tick_layout`)
+    ticks: list = dataclasses.field(default_factory=list)  # each step's tick output
+    decisions: list = dataclasses.field(default_factory=list)  # its margins and bid (the
+    # tick's output itself, or the learned bid's)
     bid: list = dataclasses.field(default_factory=list)  # a bid ran this step
     active: list = dataclasses.field(default_factory=list)  # winner's index
-    qpos: list = dataclasses.field(default_factory=list)
-    ticks: list = dataclasses.field(default_factory=list)  # each step's tick output
     events: list = dataclasses.field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.ticks)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Per-step arrays: the decisions (time, margin, eligible, bid, active), qpos, and
         the sensed com_pos (3,), com_margin, support (8, 3) ground points, support_valid
         (8,) and contacts (11,) flags."""
-        out = {k: np.asarray(getattr(self, k))
-               for k in ("time", "margin", "eligible", "bid", "active", "qpos")}
-        width = max(s.stop for s in self.layout.values())
-        ticks = np.asarray(self.ticks, np.float32).reshape(len(self.ticks), width)
+        layout = self.layout
+        width = layout["memory"].start
+        ticks = np.asarray([t[:width] for t in self.ticks], np.float32).reshape(-1, width)
+        decided = layout["winner"].stop
+        decisions = np.asarray([d[:decided] for d in self.decisions], np.float32
+                               ).reshape(-1, decided)
+        out = {"time": ticks[:, layout["time"].start].astype(np.float64),
+               "margin": decisions[:, layout["margins"]],
+               "eligible": decisions[:, layout["eligible"]] > 0.5,
+               "bid": np.asarray(self.bid, bool), "active": np.asarray(self.active, np.int64),
+               "qpos": ticks[:, layout["qpos"]]}
         for key, shape in _SENSED_SHAPES.items():
-            values = ticks[:, self.layout[key]].reshape((len(ticks),) + shape)
+            values = ticks[:, layout[key]].reshape((len(ticks),) + shape)
             out[key] = values > 0.5 if key in ("support_valid", "contacts") else values
+        out["support"] = np.pad(out["support"], ((0, 0), (0, 0), (0, 1)))  # on the ground
         return out
 
     def chain(self) -> list[dict]:
         """The sequence of active controllers: name, start and end time."""
-        active, time = np.asarray(self.active), np.asarray(self.time)
-        if len(active) == 0:
+        if not self.ticks:
             return []
+        active, time = np.asarray(self.active), self.arrays()["time"]
         starts = np.flatnonzero(np.r_[True, active[1:] != active[:-1]])
         ends = np.r_[starts[1:], len(active)]
         return [{"controller": self.names[active[s]], "start": round(float(time[s]), 3),
@@ -222,19 +306,60 @@ def manual_margin(controller: Controller) -> MarginFn:
     return controller.pre
 
 
-def learned_feature_margin(learned, domain_limit: float):
-    """A learned pre-condition as a margin of the sampler's feature vector: the SVM's
-    decision value minus its operating threshold, and whether `x` lies within
-    `domain_limit` standard deviations of the training data in every feature (outside,
-    an RBF machine far from every sample says nothing about the controller)."""
-    raw = learned.raw_margin_fn()
-    mean = jnp.asarray(learned.feature_mean, jnp.float32)
-    scale = jnp.asarray(learned.feature_scale, jnp.float32)
+class LearnedBank:
+    """Learned pre-conditions as margins of the sampler's feature vector `x`: each SVM's
+    decision value minus its operating threshold (`values`), and whether `x` lies within
+    `domain_limit` standard deviations of its training data in every feature (`inside`;
+    outside, an RBF machine far from every sample says nothing about the controller).
 
-    def margin(x):
-        return raw(x), jnp.all(jnp.abs((x - mean) / scale) < domain_limit)
+    The two halves run in different programs. `inside` needs only small constants (one
+    pair of bounds per machine), so it joins the tick. `values` holds the support vectors,
+    far larger than `SMALL_BUFFER`: it runs in a program of its own, kept within the eight
+    kernels that XLA's CPU runtime runs on the calling thread whatever their buffer sizes.
+    For that the machines are evaluated together, their support vectors padded into one
+    batch (padding weighted 0), with every sum written as a product."""
 
-    return margin
+    def __init__(self, learned: Sequence, domain_limit: float):
+        self.count = len(learned)
+        self.bounds = [(np.asarray(m.feature_mean - domain_limit * m.feature_scale, np.float32),
+                        np.asarray(m.feature_mean + domain_limit * m.feature_scale, np.float32))
+                       for m in learned]
+        width = max(len(m.dual_coef) for m in learned)
+        points = np.zeros((self.count, width, learned[0].n_features), np.float32)
+        weights = np.zeros((self.count * width, self.count), np.float32)  # m's coefficients
+        for i, m in enumerate(learned):
+            points[i, :len(m.dual_coef)] = m.support_vectors
+            weights[i * width:i * width + len(m.dual_coef), i] = m.dual_coef
+        stack = lambda key: np.asarray([getattr(m, key) for m in learned], np.float32)  # noqa
+        kernel = lambda key: np.asarray([getattr(m.kernel, key) for m in learned],  # noqa
+                                        np.float32)[:, None]
+        self.mean, self.scale = stack("feature_mean"), stack("feature_scale")
+        self.bias = np.asarray([m.intercept - m.threshold for m in learned], np.float32)
+        self.gamma, self.coef0 = kernel("gamma"), kernel("coef0")
+        kinds = np.asarray([m.kernel.kind for m in learned])[:, None]
+        degrees = np.asarray([m.kernel.degree for m in learned])[:, None]
+        self.rbf = kinds == "rbf"
+        self.poly = {int(d): (kinds == "poly") & (degrees == d)
+                     for d in np.unique(degrees[kinds == "poly"])}
+        self.points, self.points_sq = points, np.sum(points * points, -1)
+        self.weights = weights
+
+    def inside(self, x) -> jax.Array:
+        """(M,) bool: `x` within each machine's training region."""
+        return jnp.stack([fused.all((x > lo) & (x < hi)) for lo, hi in self.bounds])
+
+    def values(self, x) -> jax.Array:
+        """(M,) each machine's decision value minus its threshold."""
+        z = (jnp.asarray(x, jnp.float32) - self.mean) / self.scale  # (M, d)
+        dot = jnp.einsum("msd,md->ms", self.points, z)
+        k = dot  # linear
+        for degree, rows in self.poly.items():
+            k = jnp.where(rows, (self.gamma * dot + self.coef0) ** degree, k)
+        if self.rbf.any():
+            z_sq = jnp.einsum("md,md->m", z, z)[:, None]
+            sq = jnp.maximum(self.points_sq - 2.0 * dot + z_sq, 0.0)
+            k = jnp.where(self.rbf, jnp.exp(-self.gamma * sq), k)
+        return k.reshape(-1) @ self.weights + self.bias
 
 
 class Supervisor:
@@ -262,29 +387,35 @@ class Supervisor:
         self.margin_fns = [manual_margin(c) for c in self.controllers]
         self.learned_slots = np.array([i for i, c in enumerate(self.controllers)
                                        if c.name in preconditions], np.int64)
-        learned = [learned_feature_margin(preconditions[self.names[i]], self.config.domain_limit)
-                   for i in self.learned_slots]
-        self._learned = (lambda x: tuple(map(jnp.stack, zip(*[f(x) for f in learned])))
-                         ) if learned else None
+        self._learned = LearnedBank(
+            [preconditions[self.names[i]] for i in self.learned_slots],
+            self.config.domain_limit) if preconditions else None
         self.default_index = self.names.index("default")
         self.priorities = np.array([c.priority for c in self.controllers], np.float64)
         self._voluntary = [bool(c.voluntary) for c in self.controllers]
         self._priorities = self.priorities.tolist()
         self._ticks: dict[int, Callable] = {}
+        self._learned_bid = jax.jit(self._learned_bid_impl) if preconditions else None
         # Memories travel flattened inside the tick's input and output vectors. A
         # controller that wins starts from fresh memory (made inside its tick), so until
         # then a blank of the right size stands in.
         flat = [ravel_pytree(c.init_memory()) for c in self.controllers]
         self._unravel = [unravel for _, unravel in flat]
         self._blank_memory = [np.asarray(vector, np.float32) for vector, _ in flat]
-        mj = model.mj_model
-        self.layout = tick_layout(len(self.names), mj.nu, mj.nv)
+        self._mj = mj = model.mj_model
+        self.layout = tick_layout(len(self.names), mj.nu, mj.nq)
+        self._ok_at, self._done_at, self._winner_at = (
+            self.layout[k].start for k in ("ok", "done", "winner"))
+        self._ctrl_at, self._springs_at, self._margins_at, self._memory_at = (
+            self.layout[k] for k in ("ctrl", "springs", "margins", "memory"))
 
     # -- the compiled part -------------------------------------------------------------
 
-    def _tick_impl(self, index: int, flat_input):
+    def _tick_impl(self, index: int, sensed, flat_state, bid: bool = True):
+        """`bid=False` leaves the bid out (eligible all false, winner -1): to time it."""
         model, controller, unravel = self.model, self.controllers[index], self._unravel[index]
-        tick = unpack_input(model.mj_model, flat_input, len(self._blank_memory[index]))
+        tick = unpack_input(model.mj_model, sensed, flat_state, len(self.names),
+                            len(self._blank_memory[index]))
         obs, state = sensing.read(model, tick.mj_state), tick.state
         margins = jnp.stack([jnp.asarray(f(obs, state), jnp.float32)
                              for f in self.margin_fns])  # learned slots: replaced below
@@ -292,19 +423,41 @@ class Supervisor:
         memory = jax.tree.map(lambda a, b: jnp.where(tick.reset, a, b), fresh,
                               unravel(tick.memory))
         command, memory = controller.act(obs, state, memory, tick.time_active)
-        ok = jnp.asarray(controller.expected(obs, state, memory))
-        done = jnp.asarray(controller.post(obs, state))
+        ok = jnp.asarray(controller.expected(obs, state, memory), bool)
+        done = jnp.asarray(controller.post(obs, state), bool)
         tau = physics.pd_torque(model, state.qpos, state.qvel, command)
         springs = physics.limit_spring_torque(model, state.qpos, state.qvel)
-        qfrc = fused.place(springs, model.actuated_dofs, model.mj_model.nv)
-        if self._learned is not None:
-            # The barrier keeps XLA from fusing the machines' kernel sums into the
-            # feature computation (fused, two ~250-vector machines cost 120 us a step).
-            x = jax.lax.optimization_barrier(features(model, state, obs))
-            learned, inside = self._learned(x)
-            slots = self.learned_slots
-            margins = margins.at[slots].set(jnp.where(inside, learned, margins[slots]))
-        return _pack(margins, ok, done, tau, qfrc, obs, ravel_pytree(memory)[0])
+        decision = (decide(index, self.default_index, bool(controller.sustains), margins,
+                           tick.scores, ok, done) if bid and self._learned is None else
+                    (margins, jnp.zeros(len(self.names), bool), jnp.int32(-1), ok, done))
+        vector = _pack(decision, tau, springs, state, obs, ravel_pytree(memory)[0])
+        if self._learned is None:
+            return vector
+        # The learned margins, and the bid on them, are a second program (`_learned_bid`):
+        # their support vectors are constants far larger than SMALL_BUFFER, and here they
+        # would hand every kernel of the tick to XLA's thread pool.
+        x = features(model, state, obs)
+        flags = jnp.stack([ok, done, index, bool(controller.sustains)]).astype(jnp.float32)
+        handover = jnp.concatenate([x, margins, tick.scores, flags,
+                                    self._learned.inside(x).astype(jnp.float32)])
+        return vector, handover
+
+    def _learned_bid_impl(self, handover):
+        """From a tick's handover: every margin (learned ones where their data reaches) and
+        the bid on them, as the first `2n + 1` entries of a tick's output (`tick_layout`)."""
+        n, count = len(self.names), self._learned.count
+        width = handover.shape[0] - 2 * n - 4 - count
+        x, margins, scores, flags, inside = jnp.split(
+            handover, np.cumsum([width, n, n, 4]))
+        learned, inside = self._learned.values(x), inside > 0.5
+        slots = self.learned_slots
+        margins = fused.set_at(margins, slots, jnp.where(inside, learned,
+                                                         fused.take(margins, slots)))
+        ok, done, sustains = flags[0] > 0.5, flags[1] > 0.5, flags[3] > 0.5
+        margins, eligible, winner, _, _ = decide(flags[2], self.default_index, sustains,
+                                                 margins, scores, ok, done)
+        return jnp.concatenate([margins, eligible.astype(jnp.float32),
+                                winner.astype(jnp.float32)[None]])
 
     def _tick(self, index: int):
         """Controller `index`'s compiled tick (compiled the first time it runs)."""
@@ -332,10 +485,13 @@ class Supervisor:
         self.data = d = mujoco.MjData(mj)
         d.qpos[:], d.qvel[:] = qpos, qvel
         mujoco.mj_forward(mj, d)
-        self._pack_input = [InputPacker(d, len(m)) for m in self._blank_memory]
+        self._head = InputHead.blank(len(self.names))
+        self._pack_input = [InputPacker(d, self.model.pelvis_body, self._head, len(m))
+                            for m in self._blank_memory]
         # Views of the MjData fields each step touches (attribute access costs a wrapper).
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
-        self._qfrc, self._xfrc = d.qfrc_applied, d.xfrc_applied
+        self._springs = _actuated_view(d.qfrc_applied, self.model.actuated_dofs)
+        self._pelvis_force = d.xfrc_applied[self.model.pelvis_body, :3]
         self._bad_qacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         self.only = None if only is None else self.names.index(only)
         self.active = self.default_index if only is None else self.only
@@ -349,14 +505,47 @@ class Supervisor:
         self.request_time = 0.0
         self.force = np.zeros(3)
         self.diverged = False
+        self.margins = np.zeros(len(self.names), np.float32)  # the last step's
+        self._update_scores(0.0)
         self.record = Record(self.names, self.priorities, self.layout)
 
+    @property
+    def scores(self) -> np.ndarray:
+        """Each controller's bid score now: its priority, plus `command_boost` if the user
+        asked for it; -inf while it may not bid (barred by the loop guard, or voluntary and
+        not asked for)."""
+        return self._head.values[3:]
+
+    def _update_scores(self, time: float) -> None:
+        request, boost = self.request, self.config.command_boost
+        scores = self._head.values[3:]
+        for i, (priority, barred, voluntary) in enumerate(
+                zip(self._priorities, self.barred_until, self._voluntary)):
+            allowed = barred <= time and (i == request or not voluntary)
+            scores[i] = priority + (boost if i == request else 0.0) if allowed else -math.inf
+        upcoming = [b for b in self.barred_until if b > time]
+        self._scores_until = min(upcoming) if upcoming else math.inf  # a bar then expires
+
+    def _tick_vector(self, active: int, reset: bool):
+        """Runs controller `active`'s tick on the current MjData. Returns its output, which
+        carries its new memory (not yet stored), and with learned pre-conditions the
+        handover for `_learned_bid` (else None)."""
+        head = self._head.values
+        head[0] = time = self.data.time
+        head[1], head[2] = time - self.activated_at, reset
+        tick = self._ticks.get(active) or self._tick(active)
+        out = tick(*self._pack_input[active](self.memories[active]))
+        if self._learned is None:
+            return np.asarray(out), None
+        return np.asarray(out[0]), out[1]
+
+    def _decision(self, out: np.ndarray, handover) -> np.ndarray:
+        """The vector holding the step's margins, eligibility and winner."""
+        return out if handover is None else np.asarray(self._learned_bid(handover))
+
     def _call(self, active: int, reset: bool) -> TickOut:
-        """Runs controller `active`'s tick on the current MjData; its results carry its
-        new memory (`out.memory`, not yet stored)."""
-        flat_input = self._pack_input[active](self.data.time - self.activated_at, reset,
-                                              self.memories[active])
-        return _unpack(np.asarray(self._tick(active)(flat_input)), self.layout)
+        out, handover = self._tick_vector(active, reset)
+        return _unpack(out, self._decision(out, handover), self.layout)
 
     def memory(self, index: int):
         """Controller `index`'s stored memory as its pytree (e.g. `FSMMemory`)."""
@@ -364,29 +553,6 @@ class Supervisor:
 
     def set_memory(self, index: int, memory) -> None:
         self.memories[index] = np.asarray(ravel_pytree(memory)[0], np.float32)
-
-    # The bid works on Python lists: for a handful of controllers that is several times
-    # faster than numpy's per-call overhead, and it runs every step.
-    def eligibility(self, margins: np.ndarray, time: float, exclude: int | None) -> list[bool]:
-        """Who may bid: pre-conditions hold, not barred by the loop guard, not voluntary
-        unless requested, and not `exclude` (the controller that just failed)."""
-        request = self.request
-        return [margin > 0 and barred <= time and (i == request or not voluntary)
-                and i != exclude
-                for i, (margin, barred, voluntary) in enumerate(
-                    zip(margins.tolist(), self.barred_until, self._voluntary))]
-
-    def choose(self, eligible: Sequence[bool]) -> int:
-        """The winner of a bid: highest (boosted) priority among the eligible, else default;
-        ties go to the controller listed first."""
-        winner, best = self.default_index, -math.inf
-        for i, ok in enumerate(eligible):
-            if ok:
-                score = self._priorities[i] + (self.config.command_boost
-                                               if i == self.request else 0.0)
-                if score > best:
-                    winner, best = i, score
-        return winner
 
     def _log(self, kind: str, text: str) -> None:
         self.record.events.append(Event(round(float(self.data.time), 4), kind, text))
@@ -401,59 +567,70 @@ class Supervisor:
         if self.request is not None and time - self.request_time > self.config.command_timeout:
             self._log("request-expired", f"{self.names[self.request]} never became eligible")
             self.request = None
+            self._update_scores(time)
+        if arrived:
+            self._update_scores(time)
         return arrived
 
+    def _clear_request(self, time: float) -> None:
+        self.request = None
+        self._update_scores(time)
+
     def step(self) -> None:
-        """One supervisor step: bid if needed, act, advance the physics by dt."""
-        d, time = self.data, float(self.data.time)
-        force_bid = self._take_commands(time)
-        out = self._call(self.active, False)
-        margins = out.margins
-        failed, done = not out.ok, out.done
-        bid = (force_bid or failed or done or self.active == self.default_index) \
+        """One supervisor step: act, bid if needed, advance the physics by dt.
+
+        The tick has already decided the bid (`decide`); the host only bids (takes its
+        winner) when a user command arrived, the active controller succeeded or failed,
+        or only the default controller is active."""
+        time, active = self.data.time, self.active
+        force_bid = (self.pending or self.request is not None) and self._take_commands(time)
+        if time >= self._scores_until:
+            self._update_scores(time)
+        head = self._head.values
+        head[0], head[1], head[2] = time, time - self.activated_at, False
+        tick = self._ticks.get(active) or self._tick(active)
+        out = tick(*self._pack_input[active](self.memories[active]))
+        if self._learned_bid is None:
+            out = decision = np.asarray(out)
+        else:
+            out, decision = np.asarray(out[0]), np.asarray(self._learned_bid(out[1]))
+        failed, done = out[self._ok_at] < 0.5, out[self._done_at] > 0.5
+        bid = (force_bid or failed or done or active == self.default_index) \
             and self.only is None
-        eligible = self.eligibility(margins, time, self.active if failed else None)
-        if done and not failed and self.controllers[self.active].sustains:
-            eligible[self.active] = True  # e.g. balance: settled is where it keeps working
         if bid:
             if failed and time - self.activated_at <= self.config.guard_seconds:
-                self.barred_until[self.active] = time + self.config.guard_cooldown
-                self._log("guard", f"{self.names[self.active]} failed right after winning; "
+                self.barred_until[active] = time + self.config.guard_cooldown
+                self._log("guard", f"{self.names[active]} failed right after winning; "
                           f"barred for {self.config.guard_cooldown:.2f} s")
-                eligible[self.active] = False
-            winner = self.choose(eligible)
-            if winner != self.active:
+                self._update_scores(time)
+            winner = int(decision[self._winner_at])
+            if winner != active:
                 reason = ("command" if force_bid else "failure" if failed
                           else "success" if done else "bid")
-                self._log("transition", f"{self.names[self.active]} -> {self.names[winner]} "
+                self._log("transition", f"{self.names[active]} -> {self.names[winner]} "
                           f"({reason})")
-                if self.request is not None and self.active == self.request:
-                    self.request = None
+                if self.request is not None and active == self.request:
+                    self._clear_request(time)
                 self.active, self.activated_at = winner, time
-                out = self._call(winner, True)
-            elif (done or failed) and self.request == self.active:
-                self.request = None
-        self.memories[self.active] = out.memory
-        self._ctrl[:] = out.ctrl
-        self._qfrc[:] = out.qfrc
-        self._xfrc[self.model.pelvis_body, :3] = self.force  # the only force applied
-        self._record(out, margins, eligible, bid)
-        mujoco.mj_step(self.model.mj_model, d)
+                out = self._tick_vector(winner, True)[0]
+            elif (done or failed) and self.request == active:
+                self._clear_request(time)
+        self.memories[self.active] = out[self._memory_at]
+        self._ctrl[:] = out[self._ctrl_at]
+        self._springs[:] = out[self._springs_at]
+        self._pelvis_force[:] = self.force  # the only force applied
+        self.margins = decision[self._margins_at]
+        record = self.record
+        record.ticks.append(out)
+        record.decisions.append(decision)
+        record.bid.append(bid)
+        record.active.append(self.active)
+        mujoco.mj_step(self._mj, self.data)
         # NaN fails every comparison, so these also catch NaN and inf.
         qvel, qpos = self._qvel, self._qpos
         if not (qvel.dot(qvel) < 1e8 and qpos.dot(qpos) < 1e8) or self._bad_qacc.number > 0:
             self.diverged = True
             self._log("diverged", "the simulation diverged (NaN or exploding state)")
-
-    def _record(self, out: TickOut, margins, eligible, bid) -> None:
-        r = self.record
-        r.time.append(float(self.data.time))
-        r.margin.append(margins)
-        r.eligible.append(eligible)
-        r.bid.append(bid)
-        r.active.append(self.active)
-        r.qpos.append(self._qpos.copy())
-        r.ticks.append(out.flat)
 
     def run(self, seconds: float, push=None, progress=None) -> Record:
         """Steps for `seconds`. `push(time) -> force (3,)` gives the pelvis force per step."""

@@ -23,3 +23,24 @@ def test_static_indexing_matches_jnp_indexing_exactly_under_jit_and_vmap():
     for ours, reference in zip(results[0::2], results[1::2]):
         assert ours.shape == reference.shape
         np.testing.assert_array_equal(np.asarray(ours), np.asarray(reference))
+
+
+def test_small_reductions_match_jnps_exactly_under_jit_and_vmap():
+    rng = np.random.default_rng(1)
+    x = jnp.asarray(rng.normal(size=(2000, 8)) * rng.uniform(0.01, 10, (2000, 1)), jnp.float32)
+    mask = jnp.asarray(rng.uniform(size=(2000, 8)) < 0.5)
+
+    @jax.jit
+    @jax.vmap
+    def both(row, valid):
+        return (fused.sum(row), jnp.sum(row), fused.amin(row), jnp.min(row),
+                fused.amax(row), jnp.max(row), fused.any(valid), jnp.any(valid),
+                fused.all(valid), jnp.all(valid))
+
+    results = both(x, mask)
+    for ours, reference in zip(results[0::2], results[1::2]):
+        np.testing.assert_array_equal(np.asarray(ours), np.asarray(reference))
+    single = jax.jit(lambda row: (fused.sum(row), jnp.sum(row)))  # the supervisor's case
+    for row in x[:200]:
+        ours, reference = single(row)
+        assert float(ours) == float(reference)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -19,7 +20,8 @@ from mjx_compose.errors import UserError
 from mjx_compose.model import load_model
 from mjx_compose.physics import Command
 from mjx_compose.sampler import feature_names
-from mjx_compose.supervisor import Supervisor, UserCommand, parse_command
+from mjx_compose.supervisor import (SMALL_BUFFER, LearnedBank, Supervisor, UserCommand,
+                                   parse_command)
 
 BACKWARD_PUSH_N = 350.0  # N for 0.2 s: the figure falls backward (balance cannot hold it)
 
@@ -155,6 +157,36 @@ def test_outside_its_training_data_a_learned_precondition_gives_way_to_the_manua
                                run(planar, controllers)[1].arrays()["margin"][:, 1], atol=1e-5)
 
 
+def _random_machine(planar, rng, kind, count, controller="upright"):
+    names = feature_names(planar)
+    return LearnedPrecondition(
+        model="planar", model_sha256=planar.xml_sha256, controller=controller,
+        feature_names=names, kernel=KernelParams(kind, 0.05, 2, 0.5),
+        support_vectors=rng.normal(size=(count, len(names))).astype(np.float32),
+        dual_coef=rng.normal(size=count).astype(np.float32), intercept=0.3, threshold=-0.1,
+        feature_mean=rng.normal(size=len(names)).astype(np.float32),
+        feature_scale=rng.uniform(0.5, 2.0, len(names)).astype(np.float32), info={})
+
+
+def test_the_learned_bank_gives_each_machines_own_margin_and_training_region(planar):
+    rng = np.random.default_rng(0)
+    machines = [_random_machine(planar, rng, kind, count)
+                for kind, count in (("rbf", 30), ("linear", 7), ("poly", 12), ("rbf", 1))]
+    bank = LearnedBank(machines, domain_limit=1.5)
+    # Half the points inside the first machine's region, half with one feature 2 std out.
+    m, width = machines[0], len(machines[0].feature_names)
+    unit = rng.uniform(-1.4, 1.4, (64, width))
+    unit[32:, 0] = 2.0
+    x = (m.feature_mean + m.feature_scale * unit).astype(np.float32)
+    values = np.asarray(jax.jit(jax.vmap(bank.values))(x))
+    inside = np.asarray(jax.jit(jax.vmap(bank.inside))(x))
+    for i, machine in enumerate(machines):
+        np.testing.assert_allclose(values[:, i], machine.margin(x), rtol=1e-4, atol=1e-4)
+        z = np.abs((x - machine.feature_mean) / machine.feature_scale)
+        np.testing.assert_array_equal(inside[:, i], np.all(z < 1.5, axis=1))
+    assert inside[:32, 0].all() and not inside[32:, 0].any()
+
+
 @pytest.fixture(scope="module")
 def repertoire(planar):
     return Supervisor(planar, [make_controller(planar, n) for n in REGISTRY["planar"]])
@@ -268,3 +300,20 @@ def test_the_automatic_chain_gets_up_from_supine(planar, repertoire):
     chain = [link["controller"] for link in record.chain()]
     assert chain[:3] == ["supine-to-kneel", "kneel-to-crouch", "crouch-to-stand"], chain
     assert chain[-1] == "balance" and ended_balanced(record)
+
+
+def test_every_tick_reads_and_returns_vectors_small_enough_to_run_on_the_calling_thread(
+        planar, repertoire):
+    # The supervisor's speed rests on this (`SMALL_BUFFER`): a bigger vector hands every
+    # kernel of the tick to XLA's thread pool.
+    rng = np.random.default_rng(1)
+    learned = {name: _random_machine(planar, rng, "rbf", 300, name)
+               for name in ("balance", "crouch-to-stand")}
+    for supervisor in (repertoire, Supervisor(planar, repertoire.controllers, learned)):
+        supervisor.reset(*poses.standing_state(planar))
+        for i in range(len(supervisor.names)):
+            sensed, state = supervisor._pack_input[i](supervisor.memories[i])
+            out, handover = supervisor._tick_vector(i, False)
+            sizes = [sensed.size, state.size, out.size] + (
+                [] if handover is None else [handover.size])
+            assert max(sizes) <= SMALL_BUFFER, (supervisor.names[i], sizes)
