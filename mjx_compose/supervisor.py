@@ -14,10 +14,11 @@ Each step (`Supervisor.step`):
 
 The controllers are the same objects the batched sampler runs. Each controller has its
 own jitted `tick`: it reads the sensors, evaluates every manual pre-condition and runs that
-controller's `act`, `post` and `expected`, the learned pre-conditions (SVMs) on the
-sampler's feature vector, and the bid itself (who is eligible and who would win, from
-per-controller scores the host keeps: priority, boost, loop-guard and voluntary bars), so
-a step costs one call and the host only acts on the answer. A tick takes two float32
+controller's `act`, `post` and `expected`, and the bid itself (who is eligible and who
+would win, from per-controller scores the host keeps: priority, boost, loop-guard and
+voluntary bars), so a step costs one call and the host only acts on the answer. With
+learned pre-conditions (SVMs on the sampler's feature vector) a second program per step,
+`_learned_bid`, evaluates them and bids instead (`LearnedBank`). A tick takes two float32
 vectors (the sensed MjData fields; qpos, qvel, the host's head and the controller's memory)
 and returns one (its results and the new memory), each small enough (`SMALL_BUFFER`) that
 XLA runs the program on the calling thread: on the CPU, per-call argument conversion,
@@ -314,10 +315,11 @@ class LearnedBank:
 
     The two halves run in different programs. `inside` needs only small constants (one
     pair of bounds per machine), so it joins the tick. `values` holds the support vectors,
-    far larger than `SMALL_BUFFER`: it runs in a program of its own, kept within the eight
-    kernels that XLA's CPU runtime runs on the calling thread whatever their buffer sizes.
-    For that the machines are evaluated together, their support vectors padded into one
-    batch (padding weighted 0), with every sum written as a product."""
+    far larger than `SMALL_BUFFER`: it runs in a program of its own, written to stay within
+    the eight kernels that XLA's CPU runtime runs on the calling thread whatever their
+    buffer sizes (the demo's two RBF machines and the bid take eight). For that the
+    machines are evaluated together, their support vectors padded into one batch (padding
+    weighted 0), with every sum written as a product."""
 
     def __init__(self, learned: Sequence, domain_limit: float):
         self.count = len(learned)
