@@ -20,10 +20,10 @@ import json
 import pathlib
 import time
 
-import jax
 import numpy as np
 
-import mjx_compose  # noqa: F401
+import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
+import jax
 from controllers import make_controller, poses
 from controllers.registry import controller_names
 from mjx_compose.model import load_model
