@@ -484,17 +484,14 @@ class Supervisor:
                 raise UserError(f"command {command.time}:{command.controller}: unknown "
                                 f"controller; this run has {', '.join(sorted(self.names))}")
         mj = self.model.mj_model
-        self.data = d = mujoco.MjData(mj)
+        if not hasattr(self, "data"):
+            self._bind(mujoco.MjData(mj))
+        # One MjData for every run, reset as a fresh one: a new one costs page faults.
+        d = self.data
+        mujoco.mj_resetData(mj, d)
         d.qpos[:], d.qvel[:] = qpos, qvel
         mujoco.mj_forward(mj, d)
-        self._head = InputHead.blank(len(self.names))
-        self._pack_input = [InputPacker(d, self.model.pelvis_body, self._head, len(m))
-                            for m in self._blank_memory]
-        # Views of the MjData fields each step touches (attribute access costs a wrapper).
-        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
-        self._springs = _actuated_view(d.qfrc_applied, self.model.actuated_dofs)
-        self._pelvis_force = d.xfrc_applied[self.model.pelvis_body, :3]
-        self._bad_qacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        self._head.values[:] = 0.0
         self.only = None if only is None else self.names.index(only)
         self.active = self.default_index if only is None else self.only
         angles = jnp.asarray(np.asarray(qpos)[self.model.actuated_qpos], jnp.float32)
@@ -510,6 +507,18 @@ class Supervisor:
         self.margins = np.zeros(len(self.names), np.float32)  # the last step's
         self._update_scores(0.0)
         self.record = Record(self.names, self.priorities, self.layout)
+
+    def _bind(self, data: mujoco.MjData) -> None:
+        """Views of the MjData fields each step touches (attribute access costs a wrapper),
+        and the tick input packers that read them."""
+        self.data, d = data, data
+        self._head = InputHead.blank(len(self.names))
+        self._pack_input = [InputPacker(d, self.model.pelvis_body, self._head, len(m))
+                            for m in self._blank_memory]
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._springs = _actuated_view(d.qfrc_applied, self.model.actuated_dofs)
+        self._pelvis_force = d.xfrc_applied[self.model.pelvis_body, :3]
+        self._bad_qacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]
 
     @property
     def scores(self) -> np.ndarray:

@@ -317,3 +317,16 @@ def test_every_tick_reads_and_returns_vectors_small_enough_to_run_on_the_calling
             sizes = [sensed.size, state.size, out.size] + (
                 [] if handover is None else [handover.size])
             assert max(sizes) <= SMALL_BUFFER, (supervisor.names[i], sizes)
+
+
+def test_a_reset_supervisor_repeats_a_fresh_ones_run_bit_for_bit(planar, repertoire):
+    from mjx_compose.scenarios import pelvis_push
+
+    push = pelvis_push(planar, 160.0, 0.0)
+    runs = []
+    for supervisor in (repertoire, repertoire, Supervisor(planar, repertoire.controllers)):
+        supervisor.reset(*poses.standing_state(planar))  # the repertoire's MjData is reused
+        runs.append(supervisor.run(1.5, push).arrays())
+    for other in runs[1:]:
+        for key in ("time", "margin", "eligible", "active", "qpos", "com_pos", "contacts"):
+            np.testing.assert_array_equal(runs[0][key], other[key])
