@@ -511,7 +511,7 @@ class Supervisor:
     def _bind(self, data: mujoco.MjData) -> None:
         """Views of the MjData fields each step touches (attribute access costs a wrapper),
         and the tick input packers that read them."""
-        self.data, d = data, data
+        self.data = d = data
         self._head = InputHead.blank(len(self.names))
         self._pack_input = [InputPacker(d, self.model.pelvis_body, self._head, len(m))
                             for m in self._blank_memory]
@@ -597,14 +597,8 @@ class Supervisor:
         force_bid = (self.pending or self.request is not None) and self._take_commands(time)
         if time >= self._scores_until:
             self._update_scores(time)
-        head = self._head.values
-        head[0], head[1], head[2] = time, time - self.activated_at, False
-        tick = self._ticks.get(active) or self._tick(active)
-        out = tick(*self._pack_input[active](self.memories[active]))
-        if self._learned_bid is None:
-            out = decision = np.asarray(out)
-        else:
-            out, decision = np.asarray(out[0]), np.asarray(self._learned_bid(out[1]))
+        out, handover = self._tick_vector(active, False)
+        decision = self._decision(out, handover)
         failed, done = out[self._ok_at] < 0.5, out[self._done_at] > 0.5
         bid = (force_bid or failed or done or active == self.default_index) \
             and self.only is None
