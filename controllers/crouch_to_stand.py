@@ -12,7 +12,8 @@ Post-conditions: standing: pelvis above `stand_height`, upright within 15 deg, b
   stopped rising (balance takes over).
 Expected performance: a foot stays down, the COM stays within 5 cm of the feet (heel to
   toe, touching or not), and the figure is up within `time_limit` seconds.
-Nominal state: the squat of `poses.crouch_pose`, feet flat, COM over the feet, at rest.
+Nominal state: `poses.held_squat_state`, the squat kneel-to-crouch hands over in (pelvis
+  0.38 m high, knees 144 degrees flexed), feet flat, COM over the feet, at rest.
 """
 
 from __future__ import annotations
@@ -92,4 +93,4 @@ class CrouchToStand(PoseController):
         return command._replace(target=fused.add_at(command.target, self._ankles, offset))
 
     def nominal_state(self, model=None):
-        return poses.crouch_state(model or self.model)
+        return poses.held_squat_state(model or self.model)

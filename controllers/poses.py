@@ -71,6 +71,20 @@ def crouch_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
     return flat_feet_qpos(model, crouch_pose(model)), np.zeros(model.mj_model.nv)
 
 
+def held_squat_pose(model: Model) -> np.ndarray:
+    """The squat kneel-to-crouch hands over to crouch-to-stand in: the median of the 129
+    hand-overs in 300 push-recovery runs (seeds 0-99 of each band, manual pre-conditions),
+    whose pelvis stood 0.38-0.39 m high and knees 142-145 degrees flexed. It is lower and
+    more folded than `crouch_pose`, kneel-to-crouch's target, which its ground gains do not
+    hold up under the body's weight."""
+    return model.pose({"hip": -124.7, "knee": 143.9, "ankle": -43.25, "waist": 34.2,
+                       "shoulder": 69.7, "elbow": 29.3, "neck": 9.6, "head": 15.4})
+
+
+def held_squat_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    return flat_feet_qpos(model, held_squat_pose(model)), np.zeros(model.mj_model.nv)
+
+
 def placed_qpos(model: Model, angles: np.ndarray, pitch: float, clearance: float = 0.002):
     """The figure pitched by `pitch` (rad; +pi/2 lies face down, -pi/2 face up) with its
     lowest contact geom `clearance` m above the floor."""

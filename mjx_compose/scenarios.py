@@ -71,21 +71,24 @@ def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
 
 
 def ended_balanced(record: Record) -> bool:
-    """The balance controller active, with its pre-conditions (upright, both feet down,
-    COM inside the support, slow) holding, over the last 0.5 s."""
-    a = record.arrays()
+    """The balance controller active, with its manual pre-conditions (upright, both feet
+    down, COM inside the support, slow) holding, over the last 0.5 s. The manual ones are
+    the physical test, whichever pre-conditions drove the run: a learned classifier does
+    not grade itself."""
+    a = record.tick_arrays()
     if "balance" not in record.names or len(a["time"]) == 0:
         return False
     b = record.names.index("balance")
     tail = a["time"] >= a["time"][-1] - 0.5
-    return bool(np.all(a["active"][tail] == b) and np.all(a["margin"][tail, b] > 0))
+    return bool(np.all(a["active"][tail] == b) and np.all(a["manual_margin"][tail, b] > 0))
 
 
 def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push=None,
                        after: float = 0.0) -> tuple[bool, float]:
-    """Steps a reset supervisor until balance has been active with its pre-conditions true
-    for `hold` s (ending after `after` s of simulated time), or `seconds` pass, or the
-    simulation diverges. `push(time) -> force` drives the pelvis. Returns (balanced, time)."""
+    """Steps a reset supervisor until balance has been active with its manual
+    pre-conditions true (as in `ended_balanced`) for `hold` s (ending after `after` s of
+    simulated time), or `seconds` pass, or the simulation diverges. `push(time) -> force`
+    drives the pelvis. Returns (balanced, time)."""
     balance = supervisor.names.index("balance")
     held_since = None
     while supervisor.data.time < seconds - 1e-9:
@@ -95,7 +98,7 @@ def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push
         supervisor.step()
         if supervisor.diverged:
             return False, t
-        holding = supervisor.active == balance and supervisor.margins[balance] > 0
+        holding = supervisor.active == balance and supervisor.manual_margins[balance] > 0
         held_since = (held_since if held_since is not None else t) if holding else None
         if held_since is not None and t > after and t - held_since >= hold:
             return True, t

@@ -17,8 +17,9 @@ own jitted `tick`: it reads the sensors, evaluates every manual pre-condition an
 controller's `act`, `post` and `expected`, and the bid itself (who is eligible and who
 would win, from per-controller scores the host keeps: priority, boost, loop-guard and
 voluntary bars), so a step costs one call and the host only acts on the answer. With
-learned pre-conditions (SVMs on the sampler's feature vector) a second program per step,
-`_learned_bid`, evaluates them and bids instead (`LearnedBank`). A tick takes two float32
+learned pre-conditions (SVMs on the sampler's feature vector) a second program,
+`_learned_bid`, evaluates them and bids instead (`LearnedBank`); it runs when a bid is
+due, and for the other steps when their margins are read (`Record.resolve`). A tick takes two float32
 vectors (the sensed MjData fields; qpos, qvel, the host's head and the controller's memory)
 and returns one (its results and the new memory), each small enough (`SMALL_BUFFER`) that
 XLA runs the program on the calling thread: on the CPU, per-call argument conversion,
@@ -263,18 +264,40 @@ class Record:
     layout: dict  # where each field sits in a tick's output (`tick_layout`)
     ticks: list = dataclasses.field(default_factory=list)  # each step's tick output
     decisions: list = dataclasses.field(default_factory=list)  # its margins and bid (the
-    # tick's output itself, or the learned bid's)
+    # tick's output itself, or the learned bid's; None until `resolve`d)
     bid: list = dataclasses.field(default_factory=list)  # a bid ran this step
     active: list = dataclasses.field(default_factory=list)  # winner's index
     events: list = dataclasses.field(default_factory=list)
+    # With learned pre-conditions the learned bid runs on-line only when a bid is due; the
+    # other steps keep its input here (step -> handover) until someone reads their margins.
+    pending: dict = dataclasses.field(default_factory=dict)
+    learned_bid: Callable | None = None  # handover -> decision vector
 
     def __len__(self) -> int:
         return len(self.ticks)
 
+    def resolve(self) -> None:
+        """Runs the learned bid of every step that skipped it on-line (the same compiled
+        program, so the margins are those the step would have seen)."""
+        for i, handover in self.pending.items():
+            self.decisions[i] = np.asarray(self.learned_bid(handover))
+        self.pending.clear()
+
+    def tick_arrays(self) -> dict[str, np.ndarray]:
+        """What the ticks alone hold: time, active, and the manual margins (the physical
+        tests; learned pre-conditions replace some of them in `arrays()["margin"]`)."""
+        layout = self.layout
+        ticks = np.asarray([t[:layout["memory"].start] for t in self.ticks], np.float32
+                           ).reshape(len(self.ticks), -1)
+        return {"time": ticks[:, layout["time"].start].astype(np.float64),
+                "active": np.asarray(self.active, np.int64),
+                "manual_margin": ticks[:, layout["margins"]]}
+
     def arrays(self) -> dict[str, np.ndarray]:
-        """Per-step arrays: the decisions (time, margin, eligible, bid, active), qpos, and
-        the sensed com_pos (3,), com_margin, support (8, 3) ground points, support_valid
-        (8,) and contacts (11,) flags."""
+        """Per-step arrays: the decisions (time, margin, eligible, bid, active), the manual
+        margins, qpos, and the sensed com_pos (3,), com_margin, support (8, 3) ground
+        points, support_valid (8,) and contacts (11,) flags."""
+        self.resolve()
         layout = self.layout
         width = layout["memory"].start
         ticks = np.asarray([t[:width] for t in self.ticks], np.float32).reshape(-1, width)
@@ -285,7 +308,7 @@ class Record:
                "margin": decisions[:, layout["margins"]],
                "eligible": decisions[:, layout["eligible"]] > 0.5,
                "bid": np.asarray(self.bid, bool), "active": np.asarray(self.active, np.int64),
-               "qpos": ticks[:, layout["qpos"]]}
+               "manual_margin": ticks[:, layout["margins"]], "qpos": ticks[:, layout["qpos"]]}
         for key, shape in _SENSED_SHAPES.items():
             values = ticks[:, layout[key]].reshape((len(ticks),) + shape)
             out[key] = values > 0.5 if key in ("support_valid", "contacts") else values
@@ -296,7 +319,7 @@ class Record:
         """The sequence of active controllers: name, start and end time."""
         if not self.ticks:
             return []
-        active, time = np.asarray(self.active), self.arrays()["time"]
+        active, time = np.asarray(self.active), self.tick_arrays()["time"]
         starts = np.flatnonzero(np.r_[True, active[1:] != active[:-1]])
         ends = np.r_[starts[1:], len(active)]
         return [{"controller": self.names[active[s]], "start": round(float(time[s]), 3),
@@ -504,9 +527,10 @@ class Supervisor:
         self.request_time = 0.0
         self.force = np.zeros(3)
         self.diverged = False
-        self.margins = np.zeros(len(self.names), np.float32)  # the last step's
+        self.manual_margins = np.zeros(len(self.names), np.float32)  # the last step's
         self._update_scores(0.0)
-        self.record = Record(self.names, self.priorities, self.layout)
+        self.record = Record(self.names, self.priorities, self.layout,
+                             learned_bid=self._learned_bid)
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Views of the MjData fields each step touches (attribute access costs a wrapper),
@@ -519,6 +543,18 @@ class Supervisor:
         self._springs = _actuated_view(d.qfrc_applied, self.model.actuated_dofs)
         self._pelvis_force = d.xfrc_applied[self.model.pelvis_body, :3]
         self._bad_qacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+
+    @property
+    def margins(self) -> np.ndarray:
+        """The last step's margins, learned ones where they apply (zeros before a step).
+        With learned pre-conditions, reading them runs that step's learned bid if the
+        step skipped it; `manual_margins` costs nothing."""
+        record = self.record
+        if not record.ticks:
+            return np.zeros(len(self.names), np.float32)
+        if record.decisions[-1] is None:
+            record.resolve()
+        return record.decisions[-1][self._margins_at]
 
     @property
     def scores(self) -> np.ndarray:
@@ -598,10 +634,11 @@ class Supervisor:
         if time >= self._scores_until:
             self._update_scores(time)
         out, handover = self._tick_vector(active, False)
-        decision = self._decision(out, handover)
         failed, done = out[self._ok_at] < 0.5, out[self._done_at] > 0.5
         bid = (force_bid or failed or done or active == self.default_index) \
             and self.only is None
+        # The learned bid (its own program) runs only when its answer is used now.
+        decision = self._decision(out, handover) if bid or handover is None else None
         if bid:
             if failed and time - self.activated_at <= self.config.guard_seconds:
                 self.barred_until[active] = time + self.config.guard_cooldown
@@ -624,8 +661,10 @@ class Supervisor:
         self._ctrl[:] = out[self._ctrl_at]
         self._springs[:] = out[self._springs_at]
         self._pelvis_force[:] = self.force  # the only force applied
-        self.margins = decision[self._margins_at]
+        self.manual_margins = out[self._margins_at]
         record = self.record
+        if decision is None:
+            record.pending[len(record.ticks)] = handover
         record.ticks.append(out)
         record.decisions.append(decision)
         record.bid.append(bid)

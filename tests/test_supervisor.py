@@ -330,3 +330,47 @@ def test_a_reset_supervisor_repeats_a_fresh_ones_run_bit_for_bit(planar, reperto
     for other in runs[1:]:
         for key in ("time", "margin", "eligible", "active", "qpos", "com_pos", "contacts"):
             np.testing.assert_array_equal(runs[0][key], other[key])
+
+
+def _linear_machine(planar, controller, feature, offset):
+    """A learned pre-condition `feature - offset`, trained on data around 0 with unit
+    spread (so a standing figure lies inside its region)."""
+    names = feature_names(planar)
+    unit = np.zeros((1, len(names)), np.float32)
+    unit[0, names.index(feature)] = 1.0
+    return LearnedPrecondition(
+        model="planar", model_sha256=planar.xml_sha256, controller=controller,
+        feature_names=names, kernel=KernelParams("linear", 1.0, 3, 0.0), support_vectors=unit,
+        dual_coef=np.ones(1, np.float32), intercept=-offset, threshold=0.0,
+        feature_mean=np.zeros(len(names), np.float32),
+        feature_scale=np.ones(len(names), np.float32), info={})
+
+
+def test_learned_margins_read_every_step_or_only_at_the_end_give_the_same_run(
+        planar, repertoire):
+    # The learned bid runs on-line only when a bid is due; the record fills in the rest
+    # when it is read. Both ways must be the same run, recorded the same, bit for bit.
+    from mjx_compose.scenarios import pelvis_push
+
+    learned = {"balance": _linear_machine(planar, "balance", "up_z", 0.97),
+               "crouch-to-stand": _linear_machine(planar, "crouch-to-stand", "com_margin", 0.0)}
+    supervisor = Supervisor(planar, repertoire.controllers, learned)
+    push = pelvis_push(planar, 160.0, 0.0)
+    runs = []
+    for eager in (True, False):
+        supervisor.reset(*poses.standing_state(planar))
+        seen = []
+        while supervisor.data.time < 1.5:
+            supervisor.force = push(supervisor.data.time)
+            supervisor.step()
+            if eager:
+                seen.append(supervisor.margins.copy())
+        record = supervisor.record
+        assert (len(record.pending) == 0) if eager else (len(record.pending) > len(record) / 2)
+        runs.append(record.arrays())
+        if eager:
+            np.testing.assert_array_equal(np.stack(seen), runs[-1]["margin"])
+    for key in ("time", "margin", "eligible", "bid", "active", "qpos", "manual_margin"):
+        np.testing.assert_array_equal(runs[0][key], runs[1][key])
+    balance = supervisor.names.index("balance")
+    assert np.any(runs[0]["margin"][:, balance] != runs[0]["manual_margin"][:, balance])

@@ -87,7 +87,7 @@ def recovered_on_feet(supervisor, model, force: float, direction: float) -> tupl
         supervisor.step()
         if supervisor.active == fall or supervisor.diverged:
             return False, SECONDS
-        holding = supervisor.active == balance and supervisor.margins[balance] > 0
+        holding = supervisor.active == balance and supervisor.manual_margins[balance] > 0
         held_since = (held_since if held_since is not None else t) if holding else None
         if held_since is not None and t > PUSH_START + PUSH_DURATION and t - held_since >= HOLD:
             return True, t
