@@ -10,8 +10,10 @@ Pre-conditions: both feet flat on the ground, COM ground projection inside the s
 Post-conditions: standing: pelvis above `stand_height`, upright within 15 deg, both feet
   down, COM inside the support by 1 cm and slower than 0.15 m/s, vertically too: it has
   stopped rising (balance takes over).
-Expected performance: a foot stays down, the COM stays within 5 cm of the feet (heel to
-  toe, touching or not), and the figure is up within `time_limit` seconds.
+Expected performance: a foot stays down (after the first `takeover_seconds`: a squat
+  handed over while still rising can bounce both feet off the floor for a few ms as the
+  stiffer gains take over), the COM stays within 5 cm of the feet (heel to toe, touching
+  or not), and the figure is up within `time_limit` seconds.
 Nominal state: `poses.held_squat_state`, the squat kneel-to-crouch hands over in (pelvis
   0.38 m high, knees 144 degrees flexed), feet flat, COM over the feet, at rest.
 """
@@ -39,6 +41,7 @@ class CrouchToStandConfig:
     stand_height: float = 1.0
     rise_seconds: float = 1.0
     time_limit: float = 4.0
+    takeover_seconds: float = 0.1
     ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
     ankle_velocity_gain: float = 0.3
     com_ahead: float = 0.03  # m: where over the feet the COM is held
@@ -82,9 +85,11 @@ class CrouchToStand(PoseController):
 
     def expected(self, sensors, state, memory):
         # Against the whole feet: a toe lifting for a moment as the figure rocks is not a
-        # failure.
-        return ((sensors.contacts.foot_l | sensors.contacts.foot_r)
-                & (feet_margin(self.model, sensors) > -0.05)
+        # failure. Nor are both feet leaving the floor for a moment as the stiff gains
+        # take over from the squat's softer ones (`takeover_seconds`).
+        foot_down = (sensors.contacts.foot_l | sensors.contacts.foot_r
+                     | (memory.elapsed < self.config.takeover_seconds))
+        return (foot_down & (feet_margin(self.model, sensors) > -0.05)
                 & (memory.elapsed < self.config.time_limit))
 
     def adjust(self, command, sensors, state, memory):

@@ -292,6 +292,23 @@ def test_pushed_hard_it_falls_gets_up_and_ends_balanced(planar, repertoire, forc
     assert chain[-1] == "balance" and ended_balanced(record)
 
 
+def test_crouch_to_stand_rises_from_a_squat_handed_over_while_still_rising(
+        planar, repertoire):
+    from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
+    from mjx_compose.scenarios import run_until_balanced
+
+    # Medium push seed 40: kneel-to-crouch hands over at 6.56 s with the pelvis rising at
+    # 0.5 m/s, and as crouch-to-stand's stiffer gains take over both feet leave the floor
+    # for a few ms. That is no failure (it was, and the figure then fell).
+    force, direction = random_push(planar, 40, "medium")
+    repertoire.reset(*poses.standing_state(planar))
+    recovered, _ = run_until_balanced(repertoire, 10.0, 0.5, pelvis_push(planar, force, direction),
+                                      after=PUSH_START + PUSH_DURATION)
+    chain = [link["controller"] for link in repertoire.record.chain()]
+    assert chain[-3:] == ["kneel-to-crouch", "crouch-to-stand", "balance"], chain
+    assert recovered
+
+
 def test_the_automatic_chain_gets_up_from_supine(planar, repertoire):
     from mjx_compose.scenarios import ended_balanced
 
