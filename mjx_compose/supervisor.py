@@ -272,6 +272,7 @@ class Record:
     # other steps keep its input here (step -> handover) until someone reads their margins.
     pending: dict = dataclasses.field(default_factory=dict)
     learned_bid: Callable | None = None  # handover -> decision vector
+    learned: tuple = ()  # the controllers whose pre-conditions are learned
 
     def __len__(self) -> int:
         return len(self.ticks)
@@ -530,7 +531,8 @@ class Supervisor:
         self.manual_margins = np.zeros(len(self.names), np.float32)  # the last step's
         self._update_scores(0.0)
         self.record = Record(self.names, self.priorities, self.layout,
-                             learned_bid=self._learned_bid)
+                             learned_bid=self._learned_bid,
+                             learned=tuple(self.names[i] for i in self.learned_slots))
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Views of the MjData fields each step touches (attribute access costs a wrapper),

@@ -364,7 +364,7 @@ def _linear_machine(planar, controller, feature, offset):
 
 
 def test_learned_margins_read_every_step_or_only_at_the_end_give_the_same_run(
-        planar, repertoire):
+        planar, repertoire, tmp_path):
     # The learned bid runs on-line only when a bid is due; the record fills in the rest
     # when it is read. Both ways must be the same run, recorded the same, bit for bit.
     from mjx_compose.scenarios import pelvis_push
@@ -391,3 +391,12 @@ def test_learned_margins_read_every_step_or_only_at_the_end_give_the_same_run(
         np.testing.assert_array_equal(runs[0][key], runs[1][key])
     balance = supervisor.names.index("balance")
     assert np.any(runs[0]["margin"][:, balance] != runs[0]["manual_margin"][:, balance])
+
+    import rerun.chunk
+    from viz.run_view import log_run
+
+    # The recording shows each learned pre-condition beside the manual one it replaced.
+    store = rerun.chunk.RrdReader(log_run(record, planar, tmp_path / "learned.rrd")).store()
+    entities = set(store.schema().entity_paths())
+    assert {"/bids/manual_margin/balance", "/bids/manual_margin/crouch-to-stand"} <= entities
+    assert "/bids/manual_margin/fall" not in entities and "/bids/margin/fall" in entities

@@ -6,6 +6,7 @@ Entities (timeline `sim_time`, seconds of simulated time):
   world/support                      the support polygon (the heel/toe interval, planar)
   world/contacts                     contact points with the floor
   bids/margin/<controller>           every controller's pre-condition margin
+  bids/manual_margin/<controller>    for a learned pre-condition, the manual one beside it
   bids/priority/<controller>         its priority, logged only while it is eligible (bidding)
   supervisor/active                  the active controller (a state timeline)
   supervisor/events                  user commands, transitions and the loop guard (text log)
@@ -29,12 +30,17 @@ FIGURE_COLOR = (200, 170, 140)
 CONTACT_COLOR = (230, 60, 60)
 
 
-def blueprint() -> rrb.Blueprint:
+def blueprint(learned: bool = False) -> rrb.Blueprint:
+    """The layout; `learned` adds a plot of the learned pre-conditions' manual margins."""
+    manual = [rrb.TimeSeriesView(origin="bids/manual_margin",
+                                 name="manual margins of the learned pre-conditions")
+              ] if learned else []
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="figure"),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="bids/margin", name="pre-condition margins (> 0: holds)"),
+                *manual,
                 rrb.TimeSeriesView(origin="bids/priority", name="bids (priority while eligible)"),
                 rrb.StateTimelineView(origin="supervisor/active", name="active controller"),
                 rrb.TextLogView(origin="supervisor/events", name="commands and transitions"),
@@ -117,7 +123,7 @@ def log_run(record: Record, model: Model, path, fps: float = 50.0, title: str = 
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream("mjx-compose", recording_id=title or None)
-    rec.save(path, default_blueprint=blueprint())
+    rec.save(path, default_blueprint=blueprint(bool(record.learned)))
     arrays = record.arrays()
     time = arrays["time"]
     _log_bids(rec, record, arrays)
@@ -140,6 +146,10 @@ def _log_bids(rec, record: Record, arrays) -> None:
     for i, name in enumerate(record.names):
         rec.send_columns(f"bids/margin/{name}", indexes=[rr.TimeColumn(TIMELINE, duration=time)],
                          columns=rr.Scalars.columns(scalars=arrays["margin"][:, i]))
+        if name in record.learned:  # what the hand-written test says beside the learned one
+            rec.send_columns(f"bids/manual_margin/{name}",
+                             indexes=[rr.TimeColumn(TIMELINE, duration=time)],
+                             columns=rr.Scalars.columns(scalars=arrays["manual_margin"][:, i]))
         bidding = arrays["eligible"][:, i]
         if bidding.any():
             rec.send_columns(f"bids/priority/{name}",
