@@ -8,9 +8,9 @@ MuJoCo C (`mujoco.rollout`) as the peer. Writes benchmarks/results/supervisor.js
 A run stops early once balance has held the figure with its manual pre-conditions true
 for 0.5 s after the push; otherwise it lasts 10 s. The manual ones (upright, both feet
 down, COM inside the support, slow) are the physical test in both kinds of run, so a
-learned balance pre-condition does not grade its own runs. The real-time factor counts stepping only (the
-one compile per supervisor is excluded and reported separately, and 2 s of standing
-after it run untimed: the first steps after a compile run slower).
+learned balance pre-condition does not grade its own runs. The real-time factor counts
+stepping only (the one compile per supervisor is excluded and reported separately, and
+2 s of standing after it run untimed: the first steps after a compile run slower).
 """
 
 from __future__ import annotations

@@ -19,9 +19,9 @@ would win, from per-controller scores the host keeps: priority, boost, loop-guar
 voluntary bars), so a step costs one call and the host only acts on the answer. With
 learned pre-conditions (SVMs on the sampler's feature vector) a second program,
 `_learned_bid`, evaluates them and bids instead (`LearnedBank`); it runs when a bid is
-due, and for the other steps when their margins are read (`Record.resolve`). A tick takes two float32
-vectors (the sensed MjData fields; qpos, qvel, the host's head and the controller's memory)
-and returns one (its results and the new memory), each small enough (`SMALL_BUFFER`) that
+due, and for the other steps when their margins are read (`Record.resolve`). A tick
+takes two float32 vectors (the sensed MjData fields; qpos, qvel, the host's head and the
+controller's memory) and returns one (its results and the new memory), each small enough (`SMALL_BUFFER`) that
 XLA runs the program on the calling thread: on the CPU, per-call argument conversion,
 kernel launches and thread hand-offs, not arithmetic, are most of what a program this
 small costs.
@@ -284,12 +284,15 @@ class Record:
             self.decisions[i] = np.asarray(self.learned_bid(handover))
         self.pending.clear()
 
+    def _stacked_ticks(self) -> np.ndarray:
+        """(steps, fields) the tick outputs without their memory."""
+        width = self.layout["memory"].start
+        return np.asarray([t[:width] for t in self.ticks], np.float32).reshape(-1, width)
+
     def tick_arrays(self) -> dict[str, np.ndarray]:
         """What the ticks alone hold: time, active, and the manual margins (the physical
         tests; learned pre-conditions replace some of them in `arrays()["margin"]`)."""
-        layout = self.layout
-        ticks = np.asarray([t[:layout["memory"].start] for t in self.ticks], np.float32
-                           ).reshape(len(self.ticks), -1)
+        ticks, layout = self._stacked_ticks(), self.layout
         return {"time": ticks[:, layout["time"].start].astype(np.float64),
                 "active": np.asarray(self.active, np.int64),
                 "manual_margin": ticks[:, layout["margins"]]}
@@ -299,9 +302,7 @@ class Record:
         margins, qpos, and the sensed com_pos (3,), com_margin, support (8, 3) ground
         points, support_valid (8,) and contacts (11,) flags."""
         self.resolve()
-        layout = self.layout
-        width = layout["memory"].start
-        ticks = np.asarray([t[:width] for t in self.ticks], np.float32).reshape(-1, width)
+        layout, ticks = self.layout, self._stacked_ticks()
         decided = layout["winner"].stop
         decisions = np.asarray([d[:decided] for d in self.decisions], np.float32
                                ).reshape(-1, decided)
