@@ -4,6 +4,8 @@ the cost of one tick and of the bid inside it, and the same run's physics alone 
 MuJoCo C (`mujoco.rollout`) as the peer. Writes benchmarks/results/supervisor.json.
 
     python benchmarks/supervisor.py [--runs 100] [--preconditions runs/demo/preconditions]
+    # pushes the controllers were never tuned on (the default seeds 0-99 were looked at):
+    python benchmarks/supervisor.py --first-seed 2000 --out benchmarks/results/supervisor_2000.json
 
 A run stops early once balance has held the figure with its manual pre-conditions true
 for 0.5 s after the push; otherwise it lasts 10 s. The manual ones (upright, both feet
@@ -44,11 +46,11 @@ def recover(supervisor: Supervisor, model, force: float, direction: float) -> tu
                               after=PUSH_START + PUSH_DURATION)
 
 
-def bench_bands(supervisor: Supervisor, model, runs: int) -> dict:
+def bench_bands(supervisor: Supervisor, model, runs: int, first_seed: int = 0) -> dict:
     out = {}
     for band in PUSH_BANDS:
         successes, chains, sim, wall = 0, collections.Counter(), 0.0, 0.0
-        for seed in range(runs):
+        for seed in range(first_seed, first_seed + runs):
             force, direction = random_push(model, seed, band)
             start = time.perf_counter()
             ok, seconds = recover(supervisor, model, force, direction)
@@ -58,6 +60,7 @@ def bench_bands(supervisor: Supervisor, model, runs: int) -> dict:
             chain = " > ".join(link["controller"] for link in supervisor.record.chain())
             chains[("ok: " if ok else "FAILED: ") + chain] += 1
         out[band] = {"force_range_n": PUSH_BANDS[band], "runs": runs,
+                     "seeds": [first_seed, first_seed + runs - 1],
                      "recovered_fraction": round(successes / runs, 3),
                      "real_time_factor": round(sim / wall, 2),
                      "top_chains": dict(chains.most_common(5))}
@@ -133,6 +136,9 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=100)
     parser.add_argument("--preconditions", help="folder of learned pre-conditions")
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="pushes from seeds FIRST.. (e.g. 2000: pushes no tuning saw)")
+    parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     args = parser.parse_args()
     model = load_model("planar")
     names = controller_names("planar")
@@ -149,15 +155,15 @@ def main() -> None:
         supervisor.run(WARM_SECONDS)  # first steps after a compile run slower; not timed
         print(f"{label} pre-conditions ({', '.join(sorted(learned)) or 'all manual'}):")
         results[label] = {"learned": sorted(learned), "compile_s": round(compile_s, 2),
-                          "bands": bench_bands(supervisor, model, args.runs),
+                          "bands": bench_bands(supervisor, model, args.runs, args.first_seed),
                           **tick_and_bid_us(supervisor), **physics_peer(supervisor, model)}
         r = results[label]
         print(f"   one bid {r['bid_us']} us, one tick {r['tick_us']} us; MuJoCo C alone on the "
               f"same run: real-time factor {r['mujoco_c_real_time_factor']} (supervisor / C: "
               f"{r['supervisor_over_mujoco_c']})")
-    RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {RESULTS}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":
