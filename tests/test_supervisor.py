@@ -120,15 +120,7 @@ class UprightFake(Fake):
 
 
 def test_learned_and_manual_preconditions_are_interchangeable(planar):
-    names = feature_names(planar)
-    unit = np.zeros((1, len(names)), np.float32)
-    unit[0, names.index("up_z")] = 1.0
-    learned = LearnedPrecondition(
-        model="planar", model_sha256=planar.xml_sha256, controller="upright",
-        feature_names=names, kernel=KernelParams("linear", 1.0, 3, 0.0), support_vectors=unit,
-        dual_coef=np.ones(1, np.float32), intercept=-0.5, threshold=0.0,
-        feature_mean=np.zeros(len(names), np.float32),
-        feature_scale=np.ones(len(names), np.float32), info={})
+    learned = _linear_machine(planar, "upright", "up_z", 0.5)
     controllers = [make_controller(planar, "default"), Fake(planar, "low", 1.0),
                    UprightFake(planar, "upright", 5.0)]
     manual_chain, manual = run(planar, controllers)
