@@ -2,7 +2,12 @@
 
 The joints blend from the squat to the standing pose while the ankles keep the centre
 of mass over the feet (the balance controller's ankle feedback, active throughout), so
-the figure neither sits back nor tips over its toes as it rises.
+the figure neither sits back nor tips over its toes as it rises. The blend is paced by
+the COM's vertical speed: it slows while the COM climbs faster than `max_rise_speed` and
+stops `rise_speed_band` above it, so the legs never reach full extension at speed and
+throw the figure off its feet. That is what lets the rise be quick (`rise_seconds`):
+without the pacing a 0.6 s rise ends 355 of 400 large pushes balanced, with it 383 (a
+1 s rise without it: 374; seeds 0-99 and 2000-4099 in steps of 1000).
 
 Pre-conditions: both feet flat on the ground, COM ground projection inside the support
   interval, pelvis between `min_height` and `max_height` (crouched), pelvis within
@@ -39,12 +44,17 @@ class CrouchToStandConfig:
     max_tilt_deg: float = 60.0
     max_speed: float = 0.5
     stand_height: float = 1.0
-    rise_seconds: float = 1.0
+    rise_seconds: float = 0.6
     time_limit: float = 4.0
     takeover_seconds: float = 0.1
     ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
     ankle_velocity_gain: float = 0.3
     com_ahead: float = 0.03  # m: where over the feet the COM is held
+    # The rise slows while the COM climbs faster than `max_rise_speed` (stopping
+    # `rise_speed_band` above it), so the legs do not reach full extension at speed and
+    # launch the figure off its feet.
+    max_rise_speed: float = 0.6  # m/s
+    rise_speed_band: float = 0.2  # m/s
 
 
 def default_config() -> CrouchToStandConfig:
@@ -96,6 +106,11 @@ class CrouchToStand(PoseController):
         c = self.config
         offset = ankle_com_offset(sensors, c.ankle_com_gain, c.ankle_velocity_gain, c.com_ahead)
         return command._replace(target=fused.add_at(command.target, self._ankles, offset))
+
+    def pace(self, sensors, state, memory):
+        c = self.config
+        braking = (sensors.com_vel[2] - c.max_rise_speed) / c.rise_speed_band
+        return jnp.where(memory.phase == 1, jnp.clip(1.0 - braking, 0.0, 1.0), 1.0)
 
     def nominal_state(self, model=None):
         return poses.held_squat_state(model or self.model)

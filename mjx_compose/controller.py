@@ -102,7 +102,8 @@ def sign_margin(flag, scale: float = 1.0) -> jax.Array:
 
 class PoseController(Controller):
     """A controller that plays a `PoseFSM` (`self.fsm`, built by the subclass), with an
-    optional per-step `adjust` of the command (feedback on top of the poses)."""
+    optional per-step `adjust` of the command (feedback on top of the poses) and `pace`
+    of its clock (feedback on how fast the poses are played)."""
 
     fsm: "PoseFSM"
 
@@ -113,11 +114,17 @@ class PoseController(Controller):
 
     def act(self, sensors, state, memory, t):
         angles = joint_angles(self.model, state.qpos)
-        command, memory = self.fsm.step(sensors, state, memory, angles, self.model.dt)
+        pace = self.pace(sensors, state, memory)
+        command, memory = self.fsm.step(sensors, state, memory, angles, self.model.dt, pace)
         return self.adjust(command, sensors, state, memory), memory
 
     def adjust(self, command: Command, sensors, state, memory) -> Command:
         return command
+
+    def pace(self, sensors, state, memory) -> jax.Array | float:
+        """How fast the current phase's clock runs this step: 1 is real time, 0 holds
+        the targets where they are."""
+        return 1.0
 
 
 class FSMMemory(NamedTuple):
@@ -157,8 +164,10 @@ class PoseFSM:
         return FSMMemory(jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32),
                          jnp.asarray(joint_angles, jnp.float32), jnp.zeros((), jnp.float32))
 
-    def step(self, sensors, state, memory: FSMMemory, joint_angles, dt: float):
-        """Returns the command for this step and the advanced memory."""
+    def step(self, sensors, state, memory: FSMMemory, joint_angles, dt: float,
+             pace: jax.Array | float = 1.0):
+        """Returns the command for this step and the advanced memory. The phase's clock
+        (its blend and duration) advances by `pace * dt`; `elapsed` by `dt`."""
         tests = [jnp.asarray(False) if f is None else jnp.asarray(f(sensors, state))
                  for f in self.advance_when]
         early = jnp.stack(tests)[memory.phase]
@@ -166,7 +175,7 @@ class PoseFSM:
         advance = (early | timed_out) & (memory.phase < self.n - 1)
         phase = jnp.where(advance, memory.phase + 1, memory.phase)
         start = jnp.where(advance, joint_angles, memory.start_pose)
-        phase_time = jnp.where(advance, 0.0, memory.phase_time + dt)
+        phase_time = jnp.where(advance, 0.0, memory.phase_time + pace * dt)
         alpha = jnp.clip(phase_time / jnp.maximum(self.blend[phase], 1e-6), 0.0, 1.0)
         target = start + alpha * (self.poses[phase] - start)
         command = Command(target, self.kp[phase], self.kd[phase], jnp.zeros_like(target))

@@ -45,6 +45,22 @@ def test_pose_fsm_feedback_transition_ends_a_phase_early():
     assert int(memory.phase) == 1
 
 
+def test_pose_fsm_pace_holds_or_slows_the_blend_but_not_the_elapsed_time():
+    fsm = PoseFSM([np.zeros(1), np.ones(1)], kp=1.0, kd=0.0, durations=[0.0, 10.0], blend=1.0)
+    memory = fsm.init_memory(np.zeros(1))
+    _, memory = fsm.step(None, None, memory, jnp.zeros(1), DT)  # into the blend, at 0
+    targets = {}
+    for pace in (1.0, 0.5, 0.0):
+        m, target = memory, None
+        for _ in range(10):
+            command, m = fsm.step(None, None, m, jnp.zeros(1), DT, pace)
+            target = float(command.target[0])
+        targets[pace] = target
+        np.testing.assert_allclose(float(m.elapsed), 11 * DT, rtol=1e-5)
+    np.testing.assert_allclose([targets[1.0], targets[0.5], targets[0.0]], [0.1, 0.05, 0.0],
+                               atol=1e-6)
+
+
 def test_pose_fsm_runs_under_vmap():
     fsm = PoseFSM([np.zeros(3), np.ones(3)], kp=5.0, kd=0.5, durations=[0.05, 1.0])
     memory = jax.vmap(fsm.init_memory)(jnp.zeros((4, 3)))

@@ -301,6 +301,27 @@ def test_crouch_to_stand_rises_from_a_squat_handed_over_while_still_rising(
     assert recovered
 
 
+def test_crouch_to_stand_does_not_launch_itself_off_its_feet_at_the_top_of_the_rise(
+        planar, repertoire):
+    from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
+    from mjx_compose.scenarios import run_until_balanced
+
+    # Large push seed 2001: the squat crouch-to-stand rises from has the hands pushing
+    # off the floor, the COM climbed at 1 m/s into full extension and both feet left the
+    # floor (a fall at 7.1 s). The rise is now paced by the COM's vertical speed.
+    force, direction = random_push(planar, 2001, "large")
+    repertoire.reset(*poses.standing_state(planar))
+    recovered, _ = run_until_balanced(repertoire, 10.0, 0.5, pelvis_push(planar, force, direction),
+                                      after=PUSH_START + PUSH_DURATION)
+    chain = [link["controller"] for link in repertoire.record.chain()]
+    assert chain[-3:] == ["kneel-to-crouch", "crouch-to-stand", "balance"], chain
+    rising = repertoire.record.arrays()
+    c2s = np.asarray(rising["active"]) == repertoire.names.index("crouch-to-stand")
+    climb = np.diff(rising["com_pos"][:, 2]) / planar.dt
+    assert climb[c2s[1:]].max() < 0.95  # m/s (1.07 unpaced)
+    assert recovered
+
+
 def test_the_automatic_chain_gets_up_from_supine(planar, repertoire):
     from mjx_compose.scenarios import ended_balanced
 
