@@ -322,6 +322,23 @@ def test_crouch_to_stand_does_not_launch_itself_off_its_feet_at_the_top_of_the_r
     assert recovered
 
 
+def test_crouch_to_stand_carries_on_when_both_feet_bounce_off_the_floor_for_a_moment(
+        planar, repertoire):
+    from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
+    from mjx_compose.scenarios import run_until_balanced
+
+    # Large push seed 4080: 0.3 s into the rise the foot contacts chatter and for 10 ms
+    # neither foot touches; that was a failure, a restart of the rise, and a fall.
+    force, direction = random_push(planar, 4080, "large")
+    repertoire.reset(*poses.standing_state(planar))
+    recovered, _ = run_until_balanced(repertoire, 10.0, 0.5, pelvis_push(planar, force, direction),
+                                      after=PUSH_START + PUSH_DURATION)
+    chain = [link["controller"] for link in repertoire.record.chain()]
+    assert chain[-3:] == ["kneel-to-crouch", "crouch-to-stand", "balance"], chain
+    assert chain.count("crouch-to-stand") == 1
+    assert recovered
+
+
 def test_the_automatic_chain_gets_up_from_supine(planar, repertoire):
     from mjx_compose.scenarios import ended_balanced
 
