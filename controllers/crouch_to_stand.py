@@ -7,7 +7,8 @@ the COM's vertical speed: it slows while the COM climbs faster than `max_rise_sp
 stops `rise_speed_band` above it, so the legs never reach full extension at speed and
 throw the figure off its feet. That is what lets the rise be quick (`rise_seconds`):
 without the pacing a 0.6 s rise ends 355 of 400 large pushes balanced, with it 383 (a
-1 s rise without it: 374; seeds 0-99 and 2000-4099 in steps of 1000).
+1 s rise without it: 374; 385 with `airborne_seconds` as well; seeds 0-99, 2000-2099,
+3000-3099 and 4000-4099).
 
 Pre-conditions: both feet flat on the ground, COM ground projection inside the support
   interval, pelvis between `min_height` and `max_height` (crouched), pelvis within
@@ -69,7 +70,7 @@ def default_config() -> CrouchToStandConfig:
 
 class CrouchToStandMemory(NamedTuple):
     fsm: FSMMemory
-    airborne: jax.Array  # s since both feet were last on the floor
+    airborne: jax.Array  # s for which neither foot has touched the floor
 
 
 class CrouchToStand(PoseController):

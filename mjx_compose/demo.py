@@ -26,8 +26,11 @@ def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
     from mjx_compose.errors import UserError
     from mjx_compose.sampler import SamplerConfig
 
-    if n < 64:
-        raise UserError(f"--n must be at least 64 for a train/validation/test split, got {n}")
+    # crouch-to-stand succeeds from about 94 % of its perturbed starts: 128 samples leave
+    # enough failures (about 8) for a stratified train/validation/test split.
+    if n < 128:
+        raise UserError(f"--n must be at least 128 for a train/validation/test split of "
+                        f"both classes, got {n}")
     out = pathlib.Path(out)
     start = time.perf_counter()
     summary = {"out": str(out), "datasets": {}, "comparisons": {}}

@@ -7,7 +7,7 @@ from test_cli import mjx_compose
 
 def test_demo_runs_end_to_end_and_replaces_its_own_stale_datasets(tmp_path):
     out = tmp_path / "demo"
-    first = mjx_compose("demo", "--out", str(out), "--n", "64")
+    first = mjx_compose("demo", "--out", str(out), "--n", "128")
     assert first.returncode == 0, first.stderr[-2000:]
     assert "rerun " in first.stdout and (out / "demo.rrd").stat().st_size > 10_000
     for controller in ("balance", "crouch-to-stand"):
@@ -23,7 +23,7 @@ def test_demo_runs_end_to_end_and_replaces_its_own_stale_datasets(tmp_path):
     meta = json.loads(meta_path.read_text())
     meta["controller_code"]["controllers_source_sha256"] = "0" * 64  # sampled by older code
     meta_path.write_text(json.dumps(meta))
-    again = mjx_compose("demo", "--out", str(out), "--n", "64")
+    again = mjx_compose("demo", "--out", str(out), "--n", "128")
     assert again.returncode == 0, again.stderr[-2000:]
     assert "replacing it" in again.stdout and "different controller_code" in again.stdout
     refreshed = json.loads(meta_path.read_text())["controller_code"]

@@ -284,36 +284,35 @@ def test_pushed_hard_it_falls_gets_up_and_ends_balanced(planar, repertoire, forc
     assert chain[-1] == "balance" and ended_balanced(record)
 
 
-def test_crouch_to_stand_rises_from_a_squat_handed_over_while_still_rising(
-        planar, repertoire):
+def _push_recovery(planar, repertoire, seed: int, band: str) -> tuple[bool, list[str]]:
+    """The benchmark's push-recovery run for one seed: whether it ended balanced, and the
+    chain of active controllers."""
     from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
     from mjx_compose.scenarios import run_until_balanced
 
-    # Medium push seed 40: kneel-to-crouch hands over at 6.56 s with the pelvis rising at
-    # 0.5 m/s, and as crouch-to-stand's stiffer gains take over both feet leave the floor
-    # for a few ms. That is no failure (it was, and the figure then fell).
-    force, direction = random_push(planar, 40, "medium")
+    force, direction = random_push(planar, seed, band)
     repertoire.reset(*poses.standing_state(planar))
     recovered, _ = run_until_balanced(repertoire, 10.0, 0.5, pelvis_push(planar, force, direction),
                                       after=PUSH_START + PUSH_DURATION)
-    chain = [link["controller"] for link in repertoire.record.chain()]
+    return recovered, [link["controller"] for link in repertoire.record.chain()]
+
+
+def test_crouch_to_stand_rises_from_a_squat_handed_over_while_still_rising(
+        planar, repertoire):
+    # Medium push seed 40: kneel-to-crouch hands over at 6.56 s with the pelvis rising at
+    # 0.5 m/s, and as crouch-to-stand's stiffer gains take over both feet leave the floor
+    # for a few ms. That is no failure (it was, and the figure then fell).
+    recovered, chain = _push_recovery(planar, repertoire, 40, "medium")
     assert chain[-3:] == ["kneel-to-crouch", "crouch-to-stand", "balance"], chain
     assert recovered
 
 
 def test_crouch_to_stand_does_not_launch_itself_off_its_feet_at_the_top_of_the_rise(
         planar, repertoire):
-    from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
-    from mjx_compose.scenarios import run_until_balanced
-
     # Large push seed 2001: the squat crouch-to-stand rises from has the hands pushing
     # off the floor, the COM climbed at 1 m/s into full extension and both feet left the
     # floor (a fall at 7.1 s). The rise is now paced by the COM's vertical speed.
-    force, direction = random_push(planar, 2001, "large")
-    repertoire.reset(*poses.standing_state(planar))
-    recovered, _ = run_until_balanced(repertoire, 10.0, 0.5, pelvis_push(planar, force, direction),
-                                      after=PUSH_START + PUSH_DURATION)
-    chain = [link["controller"] for link in repertoire.record.chain()]
+    recovered, chain = _push_recovery(planar, repertoire, 2001, "large")
     assert chain[-3:] == ["kneel-to-crouch", "crouch-to-stand", "balance"], chain
     rising = repertoire.record.arrays()
     c2s = np.asarray(rising["active"]) == repertoire.names.index("crouch-to-stand")
@@ -324,16 +323,9 @@ def test_crouch_to_stand_does_not_launch_itself_off_its_feet_at_the_top_of_the_r
 
 def test_crouch_to_stand_carries_on_when_both_feet_bounce_off_the_floor_for_a_moment(
         planar, repertoire):
-    from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
-    from mjx_compose.scenarios import run_until_balanced
-
     # Large push seed 4080: 0.3 s into the rise the foot contacts chatter and for 10 ms
     # neither foot touches; that was a failure, a restart of the rise, and a fall.
-    force, direction = random_push(planar, 4080, "large")
-    repertoire.reset(*poses.standing_state(planar))
-    recovered, _ = run_until_balanced(repertoire, 10.0, 0.5, pelvis_push(planar, force, direction),
-                                      after=PUSH_START + PUSH_DURATION)
-    chain = [link["controller"] for link in repertoire.record.chain()]
+    recovered, chain = _push_recovery(planar, repertoire, 4080, "large")
     assert chain[-3:] == ["kneel-to-crouch", "crouch-to-stand", "balance"], chain
     assert chain.count("crouch-to-stand") == 1
     assert recovered
