@@ -68,6 +68,9 @@ def default_config() -> CrouchToStandConfig:
     return CrouchToStandConfig()
 
 
+RISE = 1  # the FSM phase the pacing applies to
+
+
 class CrouchToStandMemory(NamedTuple):
     fsm: FSMMemory
     airborne: jax.Array  # s for which neither foot has touched the floor
@@ -87,6 +90,7 @@ class CrouchToStand(PoseController):
         kp = model.per_joint(poses.scaled(poses.STAND_KP, 1.0))
         kd = model.per_joint(poses.STAND_KD)
         crouch, stand = poses.crouch_pose(model), poses.standing_pose(model)
+        # phases: settle into the crouch, rise (`RISE`), stand
         self.fsm = PoseFSM([crouch, stand, stand], kp, kd, [0.15, c.rise_seconds, 10.0],
                            blend=[0.15, c.rise_seconds, 0.01])
         self._ankles = np.array(model.flexion_indices("ankle"))
@@ -133,7 +137,7 @@ class CrouchToStand(PoseController):
     def pace(self, sensors, state, memory):
         c = self.config
         braking = (sensors.com_vel[2] - c.max_rise_speed) / c.rise_speed_band
-        return jnp.where(memory.phase == 1, jnp.clip(1.0 - braking, 0.0, 1.0), 1.0)
+        return jnp.where(memory.phase == RISE, jnp.clip(1.0 - braking, 0.0, 1.0), 1.0)
 
     def nominal_state(self, model=None):
         return poses.held_squat_state(model or self.model)
