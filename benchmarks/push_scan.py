@@ -8,9 +8,9 @@ Writes benchmarks/results/push_scan.json and prints the recovered force range pe
 
 from __future__ import annotations
 
-import json
 import pathlib
 
+import envelope
 import mjx_compose  # noqa: F401  (JAX set-up)
 import jax
 import jax.numpy as jnp
@@ -43,9 +43,7 @@ def scan(name: str, axis: int) -> dict:
 
 def main() -> None:
     rows = [scan("planar", 0), scan("skeleton", 0), scan("skeleton", 1)]
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps({"benchmark": "push_scan", "push_seconds": 0.2,
-                                   "rows": rows}, indent=2) + "\n")
+    envelope.write(RESULTS, "push_scan", {"push_seconds": 0.2, "rows": rows})
     for r in rows:
         print(f"{r['model']:<9} axis {r['axis']}: recovers {r['max_negative_n']:.0f} N to "
               f"+{r['max_positive_n']:.0f} N (0.2 s pushes)")

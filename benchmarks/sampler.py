@@ -24,14 +24,13 @@ import time
 PROCESS_START = time.perf_counter()
 
 import argparse
-import json
 import os
 import pathlib
-import platform
 import subprocess
 import sys
 import tempfile
 
+import envelope
 import mjx_compose  # noqa: F401  (sets up JAX first)
 import jax
 import jax.numpy as jnp
@@ -235,12 +234,8 @@ def main() -> None:
         return
     results = [bench_model("planar", args.n_planar, args.skip_startup),
                bench_model("skeleton", args.n_skeleton, args.skip_startup)]
-    payload = {"benchmark": "sampler", "machine": {"cpus": os.cpu_count(),
-               "platform": platform.platform(), "jax": jax.__version__,
-               "mujoco": mujoco.__version__, "devices": [str(d) for d in jax.devices()]},
-               "sampler_config": CONFIG.to_dict(), "results": results}
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(payload, indent=2) + "\n")
+    envelope.write(RESULTS, "sampler", {"devices": [str(d) for d in jax.devices()],
+                                        "sampler_config": CONFIG.to_dict(), "models": results})
     print(f"{'model':<10}{'backend':<20}{'steps/s':>10}{'samples/s':>11}{'success':>9}{'agree':>7}")
     for r in results:
         for label in ("mjx_1_device", "mjx_all_devices", "mujoco_c_rollout"):

@@ -19,19 +19,18 @@ from __future__ import annotations
 
 import argparse
 import collections
-import functools
-import json
 import pathlib
 import time
 
 import numpy as np
 
+import envelope
 import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
 import jax
 from controllers import make_controller, poses
 from controllers.registry import controller_names
 from mjx_compose.model import load_model
-from mjx_compose.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, pelvis_push,
+from mjx_compose.app.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, pelvis_push,
                                    load_preconditions, random_push, run_until_balanced)
 from mjx_compose.supervisor import Supervisor
 
@@ -74,9 +73,8 @@ def tick_and_bid_us(supervisor: Supervisor, repeats: int = 2000, rounds: int = 7
     the tick: its cost is the tick compiled with `decide` minus without, timed in
     alternating rounds. With learned ones it is a program of its own (the SVM values and
     the bid on them), timed alone."""
-    index = supervisor.active
-    sensed, flat = (v.copy() for v in supervisor._pack_input[index](supervisor.memories[index]))
-    tick = supervisor._tick(index)
+    programs = supervisor.tick_programs()
+    tick, tick_args = programs["tick"]
 
     def per_call(fn, *args) -> float:
         start = time.perf_counter()
@@ -85,16 +83,16 @@ def tick_and_bid_us(supervisor: Supervisor, repeats: int = 2000, rounds: int = 7
         return (time.perf_counter() - start) / repeats * 1e6
 
     ticks, bids = [], []
-    if supervisor._learned is not None:
-        handover = tick(sensed, flat)[1]
+    if "learned_bid" in programs:
+        learned_bid, bid_args = programs["learned_bid"]
         for _ in range(rounds):
-            ticks.append(per_call(tick, sensed, flat))
-            bids.append(per_call(supervisor._learned_bid, handover))
+            ticks.append(per_call(tick, *tick_args))
+            bids.append(per_call(learned_bid, *bid_args))
     else:
-        without_bid = jax.jit(functools.partial(supervisor._tick_impl, index, bid=False))
+        without_bid, without_args = programs["tick_without_bid"]
         for _ in range(rounds):
-            ticks.append(per_call(tick, sensed, flat))
-            bids.append(ticks[-1] - per_call(without_bid, sensed, flat))
+            ticks.append(per_call(tick, *tick_args))
+            bids.append(ticks[-1] - per_call(without_bid, *without_args))
     return {"bid_us": round(float(np.median(bids)), 2),
             "tick_us": round(float(np.median(ticks)), 1)}
 
@@ -161,8 +159,7 @@ def main() -> None:
         print(f"   one bid {r['bid_us']} us, one tick {r['tick_us']} us; MuJoCo C alone on the "
               f"same run: real-time factor {r['mujoco_c_real_time_factor']} (supervisor / C: "
               f"{r['supervisor_over_mujoco_c']})")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    envelope.write(args.out, "supervisor", results)
     print(f"wrote {args.out}")
 
 

@@ -16,20 +16,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import pathlib
-import platform
 import time
 
+import envelope
 import mjx_compose  # noqa: F401  (JAX set-up)
-import jax
 import numpy as np
-import sklearn
 from sklearn.model_selection import train_test_split
 from sklearn.svm import SVC
 
 from learning import KernelSVM
-from learning.train import _as_precondition, _query_latency_us, _sklearn_latency_us
+from learning.train import as_precondition, query_latency_us, sklearn_latency_us
 from mjx_compose import dataset
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "svm.json"
@@ -61,15 +58,15 @@ def run(data: str, sizes, kernels, max_svc_seconds: float) -> dict:
             row["jax_solver"] = ours.solver_
             row["jax_accuracy"] = round(ours.score(x_test, y_test), 4)
             row["jax_n_support"] = int(len(ours.support_vectors_))
-            pre = _as_precondition(ours, meta, mean.astype(np.float32),
+            pre = as_precondition(ours, meta, mean.astype(np.float32),
                                    scale.astype(np.float32), 0.0, {})
-            row["jax_query_us"] = round(_query_latency_us(pre, x_test), 1)
+            row["jax_query_us"] = round(query_latency_us(pre, x_test), 1)
             if size <= 30000 or kernel == "rbf":
                 ref = SVC(kernel=kernel, max_iter=-1)
                 seconds = timed_fit(ref, xs, ys)
                 row.update(svc_s=round(seconds, 3), svc_accuracy=round(ref.score(x_test, y_test), 4),
                            svc_n_support=int(len(ref.support_)),
-                           svc_query_us=round(_sklearn_latency_us(ref, x_test), 1),
+                           svc_query_us=round(sklearn_latency_us(ref, x_test), 1),
                            agreement=round(float(np.mean(ours.predict(x_test) == ref.predict(x_test))), 4),
                            ratio_jax_over_svc=round(row["jax_s"] / seconds, 3),
                            accuracy_difference=round(row["jax_accuracy"] - ref.score(x_test, y_test), 4))
@@ -112,11 +109,7 @@ def main() -> None:
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     result = run(args.data, sizes, args.kernels.split(","), args.max_svc_seconds)
-    payload = {"benchmark": "svm", "machine": {"cpus": os.cpu_count(),
-               "platform": platform.platform(), "jax": jax.__version__,
-               "sklearn": sklearn.__version__}, **result}
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(payload, indent=2) + "\n")
+    envelope.write(RESULTS, "svm", result)
     print(f"{'n':>7} {'kernel':>7} {'jax s':>8} {'svc s':>8} {'ratio':>6} {'acc jax':>8} "
           f"{'acc svc':>8} {'agree':>6} {'q jax us':>9}")
     for r in result["rows"]:

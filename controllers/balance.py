@@ -1,4 +1,4 @@
-"""`balance`: the inverted-pendulum ankle strategy of PAPER.md section III.
+"""`balance`: the inverted-pendulum ankle strategy of docs/paper.md, section III.
 
 The body is held stiff in the standing pose and pivots about the ankles, whose
 equilibrium angle is 0.06 rad of dorsiflexion (the body leans forward so the centre
@@ -33,7 +33,8 @@ import numpy as np
 
 from controllers import poses
 from mjx_compose import fused
-from mjx_compose.controller import Controller, horizontal, soft_min, upright_margin
+from mjx_compose.controller import Controller
+from controllers.margins import horizontal, soft_min, upright_margin
 from mjx_compose.physics import Command
 from mjx_compose.sensors import feet_margin, support_centre
 

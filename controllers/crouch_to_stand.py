@@ -37,9 +37,9 @@ import numpy as np
 
 from controllers import poses
 from mjx_compose import fused
-from mjx_compose.controller import (FSMMemory, PoseController, PoseFSM, ankle_com_offset,
-                                    both_feet_down, horizontal, sign_margin, soft_min,
-                                    upright_margin)
+from controllers.fsm import FSMMemory, PoseController, PoseFSM
+from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, sign_margin,
+                                 soft_min, upright_margin)
 from mjx_compose.sensors import feet_margin
 
 

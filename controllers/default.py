@@ -1,4 +1,4 @@
-"""`default`: what the figure does when no other controller is active (PAPER.md section III).
+"""`default`: what the figure does when no other controller is active (docs/paper.md, section III).
 
 Standing (pelvis up vector within `slant_threshold_deg` of vertical): hold the upright
 pose with moderate stiffness and loose arms. Leaning past the threshold: treat the

@@ -38,8 +38,9 @@ from controllers import poses
 from controllers.legs import PlanarLegs
 from controllers.protective_step import capture_point, feet_extent
 from mjx_compose import fused
-from mjx_compose.controller import (Controller, ankle_com_offset, both_feet_down, horizontal,
-                                    sign_margin, soft_min, upright_margin)
+from mjx_compose.controller import Controller
+from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, sign_margin,
+                                 soft_min, upright_margin)
 from mjx_compose.physics import Command, joint_angles
 
 

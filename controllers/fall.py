@@ -1,4 +1,4 @@
-"""`fall`: the protective arm reaction of PAPER.md section III, for either direction.
+"""`fall`: the protective arm reaction of docs/paper.md, section III, for either direction.
 
 When balance is lost the fall direction is read once (where the COM is heading relative
 to the feet) and kept. Falling forward, the arms point at the ground just ahead in the
@@ -37,7 +37,8 @@ import numpy as np
 from controllers import poses
 from controllers.prone_to_kneel import kneeling
 from mjx_compose import fused
-from mjx_compose.controller import Controller, soft_min
+from mjx_compose.controller import Controller
+from controllers.margins import soft_min
 from mjx_compose.physics import Command
 from mjx_compose.sensors import support_centre
 

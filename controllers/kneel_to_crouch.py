@@ -32,8 +32,8 @@ import numpy as np
 from controllers import poses
 from controllers.prone_to_kneel import kneeling
 from mjx_compose import fused
-from mjx_compose.controller import (PoseController, PoseFSM, ankle_com_offset, both_feet_down,
-                                    sign_margin)
+from controllers.fsm import PoseController, PoseFSM
+from controllers.margins import ankle_com_offset, both_feet_down, sign_margin
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from controllers import poses
-from mjx_compose.controller import PoseController, PoseFSM, horizontal, soft_min
+from controllers.fsm import PoseController, PoseFSM
+from controllers.margins import horizontal, soft_min
 
 
 @dataclass(frozen=True)

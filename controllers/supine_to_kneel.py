@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 from controllers import poses
 from controllers.prone_to_kneel import kneeling, lying_margin
-from mjx_compose.controller import PoseController, PoseFSM
+from controllers.fsm import PoseController, PoseFSM
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from learning.bank import SVMBank
 from learning.kernels import KERNELS, KernelParams, kernel_matrix, kernel_row
 from mjx_compose.errors import UserError
 
@@ -44,6 +45,11 @@ class LearnedPrecondition:
     @property
     def n_features(self) -> int:
         return len(self.feature_names)
+
+    @classmethod
+    def margin_bank(cls, learned, domain_limit: float) -> SVMBank:
+        """The supervisor's bank for these pre-conditions (`mjx_compose.supervisor.learned`)."""
+        return SVMBank(learned, domain_limit)
 
     def raw_margin_fn(self):
         """Decision value minus threshold, as a pure JAX function of unscaled features."""

@@ -84,13 +84,13 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
             "n_validation": int(len(x_val)), "target_precision": target_precision,
             "min_recall": min_recall, "validation": at_threshold, "dataset": str(data),
             "C": C, "gamma": str(gamma)}
-    pre = _as_precondition(clf, meta, mean, scale, threshold, info)
+    pre = as_precondition(clf, meta, mean, scale, threshold, info)
     pre.save(out)
     return {"out": str(out), "kernel": kernel, "backend": backend, **info,
             "n_support": int(len(pre.support_vectors))}
 
 
-def _as_precondition(clf, meta, mean, scale, threshold, info) -> LearnedPrecondition:
+def as_precondition(clf, meta, mean, scale, threshold, info) -> LearnedPrecondition:
     if isinstance(clf, KernelSVM):
         kernel = clf.kernel_params_
     else:
@@ -104,7 +104,7 @@ def _as_precondition(clf, meta, mean, scale, threshold, info) -> LearnedPrecondi
         threshold=float(threshold), feature_mean=mean, feature_scale=scale, info=info)
 
 
-def _query_latency_us(pre: LearnedPrecondition, x: np.ndarray, repeats: int = 200) -> float:
+def query_latency_us(pre: LearnedPrecondition, x: np.ndarray, repeats: int = 200) -> float:
     fn = pre.margin_fn
     one = np.asarray(x[0], np.float32)
     fn(one).block_until_ready()
@@ -116,7 +116,7 @@ def _query_latency_us(pre: LearnedPrecondition, x: np.ndarray, repeats: int = 20
     return float(np.median(times) * 1e6)
 
 
-def _sklearn_latency_us(clf, x: np.ndarray, repeats: int = 200) -> float:
+def sklearn_latency_us(clf, x: np.ndarray, repeats: int = 200) -> float:
     one = x[:1]
     clf.decision_function(one)
     times = []
@@ -155,16 +155,16 @@ def compare(data, kernels=("linear", "poly", "rbf"), backends=BACKENDS, test=Non
             threshold = metrics.choose_threshold(clf.decision_function(scaled(x_val)), y_val,
                                                  target_precision, min_recall)
             scores = clf.decision_function(scaled(x_test))
-            pre = _as_precondition(clf, meta, mean, scale, threshold, {})
+            pre = as_precondition(clf, meta, mean, scale, threshold, {})
             row = {"kernel": kernel, "backend": backend, "observations": int(len(x_fit)),
                    "train_seconds": round(seconds, 4),
                    "n_support": int(len(clf.support_vectors_)),
-                   "query_us": round(_query_latency_us(pre, x_test), 1),
+                   "query_us": round(query_latency_us(pre, x_test), 1),
                    **{k: (round(v, 4) if isinstance(v, float) else v)
                       for k, v in metrics.report(scores, y_test, threshold).items()},
                    "accuracy_at_zero": round(metrics.report(scores, y_test, 0.0)["accuracy"], 4)}
             if backend == "sklearn":
-                row["sklearn_query_us"] = round(_sklearn_latency_us(clf, scaled(x_test)), 1)
+                row["sklearn_query_us"] = round(sklearn_latency_us(clf, scaled(x_test)), 1)
             preds[backend] = scores > 0
             rows.append(row)
         if len(preds) == 2:

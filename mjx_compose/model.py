@@ -1,9 +1,12 @@
-"""The two humanoid models, loaded once for MuJoCo C and for MJX.
+"""The humanoid models, loaded once for MuJoCo C and for MJX.
 
-`load_model("planar")` or `load_model("skeleton")` returns a `Model`: the compiled
-`mujoco.MjModel`, its MJX copy, and the static index tables (actuated DOFs, joint
-ranges, torque limits, contact geoms per body part) that physics, sensors and
-controllers share.
+A model is data in `models/`: `NAME.xml` (the MJCF) and `NAME.json` beside it (a
+description and the table naming each model's sagittal flexion joints, which the pose
+helpers use so one pose description drives every figure). Whether a model is planar
+comes from the MJCF (a free root joint moves in 3D). `load_model(NAME)` returns a
+`Model`: the compiled `mujoco.MjModel`, its MJX copy, and the static index tables
+(actuated DOFs, joint ranges, torque limits, contact geoms per body part) that physics,
+sensors and controllers share.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.resources
+import json
 from dataclasses import dataclass, field
 
 import jax
@@ -20,7 +24,15 @@ from mujoco import mjx
 
 from mjx_compose.errors import unknown_name
 
-MODEL_NAMES = ("planar", "skeleton")
+
+
+def _model_files():
+    return importlib.resources.files("mjx_compose.models")
+
+
+MODEL_NAMES = tuple(sorted(p.name[:-5] for p in _model_files().iterdir()
+                           if p.name.endswith(".json")
+                           and _model_files().joinpath(p.name[:-5] + ".xml").is_file()))
 
 # Body parts whose ground contact the sensors report, and the contact geoms of each.
 CONTACT_PARTS = ("foot_l", "foot_r", "hand_l", "hand_r", "knee_l", "knee_r",
@@ -34,18 +46,6 @@ PART_GEOMS = {
 }
 # Support polygon vertices, in this order.
 SUPPORT_GEOMS = ("heel_l_c", "toe_l_c", "heel_r_c", "toe_r_c")
-
-# Sagittal-plane (flexion) joint of each named joint, per model. The pose helpers
-# use these names so one pose description drives both figures.
-FLEXION_JOINT = {
-    "planar": {"waist": "waist", "neck": "neck", "head": "head", "shoulder": "shoulder",
-               "elbow": "elbow", "hip": "hip", "knee": "knee", "ankle": "ankle"},
-    "skeleton": {"waist": "waist_x", "neck": "neck_x", "head": "head_x",
-                 "shoulder": "shoulder_y", "elbow": "elbow_y", "hip": "hip_x",
-                 "knee": "knee_x", "ankle": "ankle_x"},
-}
-SIDED = ("shoulder", "elbow", "hip", "knee", "ankle")
-
 
 @dataclass(frozen=True, eq=False)
 class Model:
@@ -66,6 +66,10 @@ class Model:
     support_geoms: np.ndarray = field(repr=False)
     # sensordata addresses (k, 3) and radii (k,) of each part's contact-geom end points
     contact_points: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False)
+    # named flexion joint (`waist`, `hip`, ...) -> this model's joint (`hip_x`; sided
+    # joints get `_l` / `_r`), from NAME.json
+    flexion_joints: dict[str, str] = field(repr=False)
+    sided_joints: tuple[str, ...] = field(repr=False)
 
     @property
     def total_mass(self) -> float:
@@ -73,7 +77,8 @@ class Model:
 
     @property
     def planar(self) -> bool:
-        return self.name == "planar"
+        """True for a figure that moves in the sagittal plane (its root is not free)."""
+        return self.mj_model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE
 
     @property
     def nu(self) -> int:
@@ -88,8 +93,8 @@ class Model:
 
     def flexion_indices(self, joint: str) -> list[int]:
         """Actuator indices of a named flexion joint (both sides for limbs)."""
-        base = FLEXION_JOINT[self.name][joint]
-        if joint in SIDED:
+        base = self.flexion_joints[joint]
+        if joint in self.sided_joints:
             return [self.actuator_index(f"{base}_{s}") for s in ("l", "r")]
         return [self.actuator_index(base)]
 
@@ -101,7 +106,7 @@ class Model:
         """
         angles = np.zeros(self.nu)
         for key, value in {**(degrees or {}), **overrides}.items():
-            if key in FLEXION_JOINT[self.name]:
+            if key in self.flexion_joints:
                 angles[self.flexion_indices(key)] = np.deg2rad(value)
             else:
                 angles[self.actuator_index(key)] = np.deg2rad(value)
@@ -123,13 +128,20 @@ class Model:
 def model_path(name: str):
     if name not in MODEL_NAMES:
         raise unknown_name("model", name, MODEL_NAMES)
-    return importlib.resources.files("mjx_compose.models") / f"{name}.xml"
+    return _model_files() / f"{name}.xml"
+
+
+def model_table(name: str) -> dict:
+    """NAME.json: the model's description and joint tables."""
+    model_path(name)  # checks the name
+    return json.loads((_model_files() / f"{name}.json").read_text())
 
 
 @functools.cache
 def load_model(name: str) -> Model:
-    """Loads `planar` or `skeleton` (cached: one object per name)."""
+    """Loads a model of `MODEL_NAMES` (cached: one object per name)."""
     xml = model_path(name).read_text()
+    table = model_table(name)
     mj_model = mujoco.MjModel.from_xml_string(xml)
     names = lambda obj, i: mujoco.mj_id2name(mj_model, obj, i)  # noqa: E731
     actuated_joints = mj_model.actuator_trnid[:, 0]
@@ -140,8 +152,7 @@ def load_model(name: str) -> Model:
         # MJX's default, jax.devices()[0], belongs to process 0 under jax.distributed.
         mjx_model=mjx.put_model(mj_model, device=jax.local_devices()[0]),
         xml_sha256=hashlib.sha256(xml.encode()).hexdigest(),
-        dof_names=[names(mujoco.mjtObj.mjOBJ_JOINT, j) for j in mj_model.dof_jntid]
-        if name == "planar" else _skeleton_dof_names(mj_model),
+        dof_names=_dof_names(mj_model),
         actuator_names=[names(mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj_model.nu)],
         actuated_qpos=mj_model.jnt_qposadr[actuated_joints].copy(),
         actuated_dofs=mj_model.jnt_dofadr[actuated_joints].copy(),
@@ -152,6 +163,8 @@ def load_model(name: str) -> Model:
         support_geoms=np.array([geom_id(g) for g in SUPPORT_GEOMS]),
         contact_points={**{p: _points(mj_model, gs) for p, gs in PART_GEOMS.items()},
                         "support": _points(mj_model, SUPPORT_GEOMS)},
+        flexion_joints=dict(table["flexion_joints"]),
+        sided_joints=tuple(table["sided_joints"]),
     )
 
 
@@ -167,8 +180,10 @@ def _points(mj_model: mujoco.MjModel, geoms) -> tuple[np.ndarray, np.ndarray]:
     return np.array(addresses), np.array(radii, np.float32)
 
 
-def _skeleton_dof_names(mj_model: mujoco.MjModel) -> list[str]:
+def _dof_names(mj_model: mujoco.MjModel) -> list[str]:
+    """One name per DOF: the joint's, and `root_x` ... `root_rz` for a free root's six."""
+    joint = lambda j: mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j)  # noqa: E731
+    if mj_model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
+        return [joint(j) for j in mj_model.dof_jntid]
     root = ["root_x", "root_y", "root_z", "root_rx", "root_ry", "root_rz"]
-    hinges = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j)
-              for j in mj_model.dof_jntid[6:]]
-    return root + hinges
+    return root + [joint(j) for j in mj_model.dof_jntid[6:]]

@@ -13,8 +13,10 @@ empty `MJX_COMPOSE_CACHE_DIR` turns both caches off).
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
+import importlib.util
 import json
 import os
 import pathlib
@@ -26,6 +28,7 @@ import mujoco
 from mjx_compose import _jax_setup
 
 _SOURCE_PACKAGES = ("mjx_compose", "controllers")
+_NOT_SIMULATION = ("mjx_compose/app/",)  # the app layer traces no program
 
 
 @functools.cache
@@ -35,8 +38,59 @@ def package_digest(packages: tuple[str, ...]) -> str:
     for package in packages:
         folder = pathlib.Path(__import__(package).__file__).parent
         for path in sorted(folder.rglob("*.py")):
-            digest.update(f"{package}/{path.relative_to(folder)}".encode())
+            name = f"{package}/{path.relative_to(folder).as_posix()}"
+            if name.startswith(_NOT_SIMULATION):
+                continue
+            digest.update(name.encode())
             digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _module_file(name: str) -> pathlib.Path | None:
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return None
+    return pathlib.Path(spec.origin) if spec and spec.origin and spec.origin.endswith(".py") \
+        else None
+
+
+def _imports_within(path: pathlib.Path, package: str) -> set[str]:
+    """Modules of `package` that the file imports (`from package import mod` names the
+    module `package.mod` where it exists, else the package itself)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.split(".")[0] == package}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
+                and node.module.split(".")[0] == package:
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                found.add(sub if _module_file(sub) else node.module)
+    return found
+
+
+@functools.cache
+def module_closure(name: str) -> tuple[str, ...]:
+    """`name` and every module of its top-level package that it imports, transitively."""
+    package, seen, todo = name.split(".")[0], set(), [name]
+    while todo:
+        module = todo.pop()
+        path = _module_file(module)
+        if module in seen or path is None:
+            continue
+        seen.add(module)
+        todo += sorted(_imports_within(path, package) - seen)
+    return tuple(sorted(seen))
+
+
+def module_digest(name: str) -> str:
+    """sha256 over the source of `module_closure(name)`: the code a module runs from its
+    own package, so editing another module of that package leaves it unchanged."""
+    digest = hashlib.sha256()
+    for module in module_closure(name):
+        digest.update(module.encode())
+        digest.update(_module_file(module).read_bytes())
     return digest.hexdigest()
 
 

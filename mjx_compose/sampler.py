@@ -1,4 +1,4 @@
-"""Batched pre-condition sampler (PAPER.md section IV).
+"""Batched pre-condition sampler (docs/paper.md, section IV).
 
 For each sample: start at the controller's nominal state; for `perturb_seconds` push the
 pelvis COM with a force of random magnitude (uniform in [0, max_force] N) and random
@@ -34,6 +34,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from mjx_compose import physics, program_cache, sensors as sensing
 from mjx_compose.controller import Controller
 from mjx_compose.errors import UserError
+from mjx_compose.features import feature_names, features  # noqa: F401 (re-exported)
 from mjx_compose.model import Model
 from mjx_compose.rollout import initial_memory
 
@@ -80,28 +81,6 @@ class Batch(NamedTuple):
     outcome: np.ndarray  # (b,) SUCCESS / FAILURE / DIVERGED (RUNNING never escapes)
     steps: np.ndarray  # (b,) controller steps until the outcome
     force: np.ndarray  # (b, 3) perturbation force, N
-
-
-def feature_names(model: Model) -> list[str]:
-    """Generalized positions (without the horizontal root position), velocities, and
-    sensor features: COM offset from the support centre, COM velocity, support margin, up."""
-    mj = model.mj_model
-    drop = {0} if model.planar else {0, 1}
-    if model.planar:
-        qpos_names = [n for i, n in enumerate(model.dof_names) if i not in drop]
-    else:
-        qpos_names = ["root_z", "root_qw", "root_qx", "root_qy", "root_qz"] + model.dof_names[6:]
-    assert len(qpos_names) == mj.nq - len(drop)
-    return ([f"qpos:{n}" for n in qpos_names] + [f"qvel:{n}" for n in model.dof_names]
-            + ["com_offset_x", "com_offset_y", "com_vel_x", "com_vel_y", "com_vel_z",
-               "com_margin", "up_x", "up_y", "up_z"])
-
-
-def features(model: Model, data, obs: sensing.Sensors) -> jax.Array:
-    keep = np.arange(1 if model.planar else 2, model.mj_model.nq)
-    centre = sensing.support_centre(obs)
-    return jnp.concatenate([data.qpos[keep], data.qvel, obs.com_pos[:2] - centre,
-                            obs.com_vel, obs.com_margin[None], obs.up])
 
 
 class Params(NamedTuple):

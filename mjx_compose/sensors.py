@@ -1,4 +1,4 @@
-"""The sensors of PAPER.md section II, computed once per step and shared by every controller.
+"""The sensors of docs/paper.md, section II, computed once per step and shared by every controller.
 
 `read(model, data)` returns a `Sensors` pytree. It reads MJCF `<sensor>` outputs
 (`subtreecom`, `subtreelinvel`, `framelinvel`, `framexaxis`, `framezaxis`, and a `framepos`

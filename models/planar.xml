@@ -20,7 +20,7 @@
   Torque limits (N m) are the motors' ctrlrange; PD torques are clipped to them.
   Solver: implicitfast (PD damping and joint damping integrated implicitly), dt 2 ms,
   3 solver iterations and 6 line-search steps: MJX on CPU costs grow with both, and
-  DESIGN.md measured default settings 8x slower. Contacts are explicit sphere/capsule
+  docs/design.md records default settings 8x slower. Contacts are explicit sphere/capsule
   pairs (heel and toe: lateral capsules, 2 contacts each) with the floor only (no
   self-collision), condim 3, friction 0.6, pyramidal cone. The sensors count a
   geom within 5 mm of the floor as touching (MJX ignores a pair's `gap`, so the

@@ -8,7 +8,7 @@ import pytest
 
 
 def mjx_compose(*args):
-    return subprocess.run([sys.executable, "-m", "mjx_compose.cli", *args],
+    return subprocess.run([sys.executable, "-m", "mjx_compose.app.cli", *args],
                           capture_output=True, text=True, timeout=600)
 
 

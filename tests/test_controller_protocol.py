@@ -4,7 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_compose.controller import PoseFSM, soft_min
+from controllers.fsm import PoseFSM
+from controllers.margins import soft_min
 
 DT = 0.01
 

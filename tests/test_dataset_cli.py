@@ -23,7 +23,7 @@ SAMPLE_ARGS = ["--model", "planar", "--controller", "balance", "--n", str(N), "-
 
 
 def cli(*args, **kwargs):
-    return subprocess.run([sys.executable, "-m", "mjx_compose.cli", *args],
+    return subprocess.run([sys.executable, "-m", "mjx_compose.app.cli", *args],
                           capture_output=True, text=True, timeout=900, **kwargs)
 
 
@@ -31,7 +31,7 @@ def start_cli(*args):
     # A shell that starts pytest in the background (`cmd &` without job control) leaves
     # SIGINT ignored, the child inherits that and Python then never raises
     # KeyboardInterrupt: give the child the default disposition, as a terminal would.
-    return subprocess.Popen([sys.executable, "-m", "mjx_compose.cli", *args],
+    return subprocess.Popen([sys.executable, "-m", "mjx_compose.app.cli", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
@@ -91,7 +91,7 @@ def test_two_processes_under_jax_distributed_give_the_one_process_dataset(refere
     out = tmp_path / "distributed"
     env = dict(__import__("os").environ, MJX_COMPOSE_HOST_DEVICES="1", XLA_FLAGS="")
     coordinator = ["--coordinator", f"localhost:{_free_port()}", "--num-processes", "2"]
-    procs = [subprocess.Popen([sys.executable, "-m", "mjx_compose.cli", "sample", *SAMPLE_ARGS,
+    procs = [subprocess.Popen([sys.executable, "-m", "mjx_compose.app.cli", "sample", *SAMPLE_ARGS,
                                "--out", str(out), "--json", *coordinator, "--process-id", str(rank)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
              for rank in (0, 1)]
@@ -195,7 +195,7 @@ def test_dataset_sampled_by_other_controller_code_is_not_resumed(reference, tmp_
     folder = tmp_path / "stale"
     shutil.copytree(reference[0], folder)
     meta = json.loads((folder / "meta.json").read_text())
-    meta["controller_code"]["controllers_source_sha256"] = "0" * 64
+    meta["controller_code"]["source_sha256"] = "0" * 64
     (folder / "meta.json").write_text(json.dumps(meta))
     before = digest(folder)
     result = cli("sample", *SAMPLE_ARGS, "--out", str(folder))

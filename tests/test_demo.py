@@ -21,10 +21,10 @@ def test_demo_runs_end_to_end_and_replaces_its_own_stale_datasets(tmp_path):
 
     meta_path = out / "data" / "balance" / "meta.json"
     meta = json.loads(meta_path.read_text())
-    meta["controller_code"]["controllers_source_sha256"] = "0" * 64  # sampled by older code
+    meta["controller_code"]["source_sha256"] = "0" * 64  # sampled by older code
     meta_path.write_text(json.dumps(meta))
     again = mjx_compose("demo", "--out", str(out), "--n", "128")
     assert again.returncode == 0, again.stderr[-2000:]
     assert "replacing it" in again.stdout and "different controller_code" in again.stdout
     refreshed = json.loads(meta_path.read_text())["controller_code"]
-    assert refreshed["controllers_source_sha256"] != "0" * 64
+    assert refreshed["source_sha256"] != "0" * 64

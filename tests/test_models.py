@@ -8,7 +8,7 @@ from mujoco import mjx
 import mjx_compose
 from mjx_compose.models import generate
 
-PAPER_LIMITS_DEG = {  # PAPER.md's skeleton table, (lower, upper) per joint axis
+PAPER_LIMITS_DEG = {  # docs/paper.md's skeleton table, (lower, upper) per joint axis
     "head_x": (-45, 45), "neck_x": (-50, 90), "neck_z": (-60, 60), "neck_y": (-80, 80),
     "shoulder_z": (-90, 90), "shoulder_y": (-80, 160), "elbow_y": (0, 120),
     "elbow_x": (-90, 40), "wrist_z": (-90, 90), "wrist_y": (-45, 45),

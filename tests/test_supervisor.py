@@ -20,7 +20,8 @@ from mjx_compose.errors import UserError
 from mjx_compose.model import load_model
 from mjx_compose.physics import Command
 from mjx_compose.sampler import feature_names
-from mjx_compose.supervisor import (SMALL_BUFFER, LearnedBank, Supervisor, UserCommand,
+from learning.bank import SVMBank as LearnedBank
+from mjx_compose.supervisor import (SMALL_BUFFER, Supervisor, UserCommand,
                                    parse_command)
 
 BACKWARD_PUSH_N = 350.0  # N for 0.2 s: the figure falls backward (balance cannot hold it)
@@ -223,7 +224,7 @@ def test_supine_to_kneel_gives_up_once_flat_on_its_back_again(planar, repertoire
 
 
 def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
-    from mjx_compose.scenarios import ended_balanced
+    from mjx_compose.app.scenarios import ended_balanced
     from viz.run_view import log_run
 
     repertoire.reset(*poses.lying_state(planar, face_down=True))
@@ -251,7 +252,7 @@ def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
 
 
 def test_a_medium_push_is_caught_by_a_protective_step(planar, repertoire):
-    from mjx_compose.scenarios import pelvis_push, ended_balanced
+    from mjx_compose.app.scenarios import pelvis_push, ended_balanced
 
     # 160 N forward: balance holds for a while, then the figure topples slowly over its
     # toes (the kind of topple the step starts for).
@@ -273,7 +274,7 @@ def test_a_medium_push_is_caught_by_a_protective_step(planar, repertoire):
 ])
 def test_pushed_hard_it_falls_gets_up_and_ends_balanced(planar, repertoire, force, direction,
                                                         get_up):
-    from mjx_compose.scenarios import pelvis_push, ended_balanced
+    from mjx_compose.app.scenarios import pelvis_push, ended_balanced
 
     repertoire.reset(*poses.standing_state(planar))
     record = repertoire.run(10.0, pelvis_push(planar, force, direction))
@@ -287,8 +288,8 @@ def test_pushed_hard_it_falls_gets_up_and_ends_balanced(planar, repertoire, forc
 def _push_recovery(planar, repertoire, seed: int, band: str) -> tuple[bool, list[str]]:
     """The benchmark's push-recovery run for one seed: whether it ended balanced, and the
     chain of active controllers."""
-    from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
-    from mjx_compose.scenarios import run_until_balanced
+    from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
+    from mjx_compose.app.scenarios import run_until_balanced
 
     force, direction = random_push(planar, seed, band)
     repertoire.reset(*poses.standing_state(planar))
@@ -332,7 +333,7 @@ def test_crouch_to_stand_carries_on_when_both_feet_bounce_off_the_floor_for_a_mo
 
 
 def test_the_automatic_chain_gets_up_from_supine(planar, repertoire):
-    from mjx_compose.scenarios import ended_balanced
+    from mjx_compose.app.scenarios import ended_balanced
 
     repertoire.reset(*poses.lying_state(planar, face_down=False))
     record = repertoire.run(8.0)
@@ -359,7 +360,7 @@ def test_every_tick_reads_and_returns_vectors_small_enough_to_run_on_the_calling
 
 
 def test_a_reset_supervisor_repeats_a_fresh_ones_run_bit_for_bit(planar, repertoire):
-    from mjx_compose.scenarios import pelvis_push
+    from mjx_compose.app.scenarios import pelvis_push
 
     push = pelvis_push(planar, 160.0, 0.0)
     runs = []
@@ -389,7 +390,7 @@ def test_learned_margins_read_every_step_or_only_at_the_end_give_the_same_run(
         planar, repertoire, tmp_path):
     # The learned bid runs on-line only when a bid is due; the record fills in the rest
     # when it is read. Both ways must be the same run, recorded the same, bit for bit.
-    from mjx_compose.scenarios import pelvis_push
+    from mjx_compose.app.scenarios import pelvis_push
 
     learned = {"balance": _linear_machine(planar, "balance", "up_z", 0.97),
                "crouch-to-stand": _linear_machine(planar, "crouch-to-stand", "com_margin", 0.0)}

@@ -17,7 +17,7 @@ N, CHUNK = 640, 128
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "mjx_compose.cli", *args],
+    return subprocess.run([sys.executable, "-m", "mjx_compose.app.cli", *args],
                           capture_output=True, text=True, timeout=900)
 
 

@@ -34,7 +34,7 @@ def _score(args) -> tuple[int, float]:
     from controllers import make_controller, poses
     from controllers.registry import controller_names
     from mjx_compose.model import load_model
-    from mjx_compose.scenarios import (PUSH_DURATION, PUSH_START, pelvis_push, random_push,
+    from mjx_compose.app.scenarios import (PUSH_DURATION, PUSH_START, pelvis_push, random_push,
                                        run_until_balanced)
     from mjx_compose.supervisor import Supervisor
 

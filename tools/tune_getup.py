@@ -65,7 +65,7 @@ def _supervisor(name: str, overrides: dict | None = None):
 
 
 def _collect(args) -> list[tuple]:
-    from mjx_compose.scenarios import pelvis_push, random_push, start_state
+    from mjx_compose.app.scenarios import pelvis_push, random_push, start_state
 
     name, seeds = args
     model, supervisor = _supervisor(name)
@@ -87,7 +87,7 @@ def _collect(args) -> list[tuple]:
 
 def _score(args) -> tuple[int, float]:
     """(starts that end balanced in the time left, mean seconds; a failure counts that + 1)."""
-    from mjx_compose.scenarios import run_until_balanced
+    from mjx_compose.app.scenarios import run_until_balanced
 
     name, overrides, time, qpos, qvel = args
     _, supervisor = _supervisor(name, overrides)

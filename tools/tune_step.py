@@ -75,7 +75,7 @@ def _supervisor(overrides: dict):
 
 def recovered_on_feet(supervisor, model, force: float, direction: float) -> tuple[bool, float]:
     from controllers import poses
-    from mjx_compose.scenarios import PUSH_DURATION, PUSH_START, pelvis_push
+    from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START, pelvis_push
 
     supervisor.reset(*poses.standing_state(model))
     push = pelvis_push(model, force, direction)

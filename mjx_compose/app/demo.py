@@ -22,7 +22,7 @@ def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
     from learning.precondition import load
     from mjx_compose import dataset
     from viz.dataset_view import log_dataset
-    from mjx_compose import sample_job, scenarios
+    from mjx_compose.app import sample_job, scenarios
     from mjx_compose.errors import UserError
     from mjx_compose.sampler import SamplerConfig
 

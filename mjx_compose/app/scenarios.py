@@ -168,7 +168,7 @@ def pelvis_push(model: Model, force: float, direction: float, start: float = PUS
                 duration: float = PUSH_DURATION):
     """time -> pelvis force (3,): `force` N toward `direction` (deg) from `start` for
     `duration` seconds."""
-    from mjx_compose.single import push_vector
+    from mjx_compose.app.single import push_vector
 
     vector = push_vector(model, force, direction).astype(np.float64)
     zero = np.zeros(3)

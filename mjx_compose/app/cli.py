@@ -35,7 +35,7 @@ def cmd_models(args) -> int:
 def cmd_run(args) -> int:
     if args.scenario:
         return _run_scenario(args)
-    from mjx_compose import single
+    from mjx_compose.app import single
     args.seconds = 4.0 if args.seconds is None else args.seconds
     args.push_force = 0.0 if args.push_force is None else args.push_force
     args.push_direction = 0.0 if args.push_direction is None else args.push_direction
@@ -53,7 +53,7 @@ def cmd_run(args) -> int:
 
 
 def _run_scenario(args) -> int:
-    from mjx_compose import scenarios
+    from mjx_compose.app import scenarios
     from mjx_compose.supervisor import parse_command
 
     commands = [parse_command(c) for c in args.command or []]
@@ -84,7 +84,7 @@ def _start_distributed(args) -> None:
 def cmd_sample(args) -> int:
     if args.coordinator:  # before anything creates a JAX array (some modules do on import)
         _start_distributed(args)
-    from mjx_compose import sample_job
+    from mjx_compose.app import sample_job
     from mjx_compose.sampler import SamplerConfig
 
     config = SamplerConfig(perturb_seconds=args.perturb_seconds, min_force=args.min_force,
@@ -178,7 +178,7 @@ def cmd_compare(args) -> int:
                       gamma=_gamma(args.gamma), target_precision=args.target_precision,
                       seed=args.seed, class_weight="balanced" if args.balanced else None,
                       min_recall=args.min_recall)
-    from mjx_compose.demo import comparison_table
+    from mjx_compose.app.demo import comparison_table
 
     _emit(args, r, comparison_table(r))
     return 0
@@ -203,7 +203,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from mjx_compose.demo import run_demo
+    from mjx_compose.app.demo import run_demo
 
     quiet = lambda *_: None  # noqa: E731
     summary = run_demo(args.out, args.n, args.seed, args.push_seed, progress=not args.json,
@@ -243,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_run)
 
-    from mjx_compose.sample_job import DEFAULT_CHUNK_TIMEOUT
+    from mjx_compose.app.sample_job import DEFAULT_CHUNK_TIMEOUT
     from mjx_compose.sampler import SamplerConfig
     d = SamplerConfig()
     p = sub.add_parser("sample", help="batch-label a pre-condition dataset")
@@ -331,7 +331,7 @@ def main(argv=None) -> int:
         # Worker threads may still be inside XLA: leave without waiting for them.
         _hard_exit("interrupted; finished shards are kept, rerun the same command to resume", 130)
     except RuntimeError as err:
-        from mjx_compose.sample_job import ChunkTimeout
+        from mjx_compose.app.sample_job import ChunkTimeout
 
         if isinstance(err, ChunkTimeout):
             _hard_exit(str(err), 3)

@@ -10,12 +10,12 @@ import jax
 import mujoco
 import numpy as np
 
-from mjx_compose import dataset
+from mjx_compose import dataset, program_cache
 from mjx_compose.errors import UserError
 from mjx_compose.model import load_model
 from mjx_compose.sampler import DIVERGED, SUCCESS, SamplerConfig, feature_names, sampler_for
 
-DEFAULT_CHUNK_TIMEOUT = 1800.0  # s; DESIGN.md records XLA runs that hung forever
+DEFAULT_CHUNK_TIMEOUT = 1800.0  # s; docs/design.md records XLA runs that hung forever
 
 
 class DatasetMismatch(UserError):
@@ -34,12 +34,13 @@ def _identity(meta: dict) -> dict:
 
 def controller_code(controller) -> dict:
     """What the labels depend on besides the model and the sampler's config: the
-    controller's class and parameters and the source of the `controllers` package, so a
-    dataset sampled before a controller changed is never resumed with the new one."""
-    from mjx_compose.program_cache import package_digest
-
+    controller's class and parameters and the source of its own module and of the modules
+    of its package that it imports, so a dataset sampled before its controller changed is
+    never resumed with the new one, and editing another controller leaves it valid."""
+    module = type(controller).__module__
     return {"class": type(controller).__name__, "config": repr(controller.config),
-            "controllers_source_sha256": package_digest(("controllers",))}
+            "modules": list(program_cache.module_closure(module)),
+            "source_sha256": program_cache.module_digest(module)}
 
 
 def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:

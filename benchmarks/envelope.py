@@ -1,0 +1,71 @@
+"""The envelope every benchmark writes around its results: how to rerun it and where it
+ran (command line, commit, library versions, machine, date), so a number in
+benchmarks/results/ can be traced and reproduced."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import pathlib
+import platform
+import subprocess
+import sys
+from importlib import metadata
+
+FORMAT = "mjx-compose-benchmark/1"
+PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "scikit-learn", "numpy", "optax",
+            "rerun-sdk")
+
+
+def _commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=pathlib.Path(__file__).parent, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def _cpu_model() -> str:
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _version(package: str) -> str | None:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def envelope(benchmark: str, results: dict) -> dict:
+    return {"format": FORMAT, "benchmark": benchmark,
+            "command": " ".join(["python", *sys.argv]),
+            "commit": _commit(),
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "machine": {"cores": os.cpu_count(), "cpu": _cpu_model(),
+                        "platform": platform.platform(), "python": platform.python_version()},
+            "versions": {p: _version(p) for p in PACKAGES},
+            "results": results}
+
+
+def write(path, benchmark: str, results: dict) -> pathlib.Path:
+    """Writes `results` in the envelope to `path` (a temporary file, then renamed)."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(envelope(benchmark, results), indent=2) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def read(path) -> dict:
+    """A results file's envelope (files written before the envelope: their results)."""
+    payload = json.loads(pathlib.Path(path).read_text())
+    return payload if payload.get("format") == FORMAT else {"results": payload}

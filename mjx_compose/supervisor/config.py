@@ -1,0 +1,19 @@
+"""The supervisor's settings (docs/design.md, "Bidding")."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class SupervisorConfig:
+    command_boost: float = 100.0  # priority added to a controller the user asked for
+    command_timeout: float = 3.0  # s a request waits for its controller's pre-conditions
+    guard_seconds: float = 0.05  # failing this soon after winning trips the loop guard
+    guard_cooldown: float = 0.5  # s the guarded controller sits out
+    domain_limit: float = 6.0  # learned margins count within this many std of the data;
+    # outside it the controller's manual pre-condition answers
+
+
+def default_config() -> SupervisorConfig:
+    return SupervisorConfig()
