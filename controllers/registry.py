@@ -13,7 +13,7 @@ from controllers.kneel_to_crouch import KneelToCrouch
 from controllers.prone_to_kneel import ProneToKneel
 from controllers.protective_step import ProtectiveStep
 from controllers.supine_to_kneel import SupineToKneel
-from mjx_compose.errors import unknown_name
+from mjx_compose.errors import UserError, unknown_name
 from mjx_compose.model import MODEL_NAMES, Model, load_model
 
 REGISTRY: dict[str, dict[str, type]] = {
@@ -36,7 +36,8 @@ def controller_names(model_name: str) -> list[str]:
 def _make(model_name: str, name: str):
     known = REGISTRY[model_name]
     if name not in known:
-        raise unknown_name(f"controller for model {model_name!r}", name, known)
+        raise UserError(f"unknown controller {name!r} for model {model_name!r}; known: "
+                        f"{', '.join(sorted(known))}")
     return known[name](load_model(model_name))
 
 

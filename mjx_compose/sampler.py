@@ -52,21 +52,29 @@ class SamplerConfig:
     chunk_size: int = 2048  # samples per compiled call and per shard file
 
     def validate(self) -> None:
+        """`UserError` naming the field and its command-line flag for a value out of range."""
         for name in ("perturb_seconds", "min_force", "max_force", "max_target_offset"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
-                raise UserError(f"{name} must be a non-negative finite number, got {value}")
+                raise UserError(f"{_flag(name)} must be a non-negative finite number, got {value}")
         for name in ("time_limit", "settle_seconds"):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
-                raise UserError(f"{name} must be a positive finite number, got {value}")
+                raise UserError(f"{_flag(name)} must be a positive finite number, got {value}")
         if self.min_force > self.max_force:
-            raise UserError(f"min_force {self.min_force} exceeds max_force {self.max_force}")
+            raise UserError(f"{_flag('min_force')} {self.min_force} exceeds "
+                            f"{_flag('max_force')} {self.max_force}")
         if self.chunk_size < 1:
-            raise UserError(f"chunk_size must be at least 1, got {self.chunk_size}")
+            raise UserError(f"{_flag('chunk_size')} must be at least 1, got {self.chunk_size}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def _flag(field: str) -> str:
+    """A config field as `mjx-compose sample` spells it: `max_force (--max-force)`."""
+    flag = {"max_target_offset": "max-offset"}.get(field, field.replace("_", "-"))
+    return f"{field} (--{flag})"
 
 
 def default_config() -> SamplerConfig:

@@ -36,7 +36,7 @@ def test_push_start_and_duration_are_honoured():
     (["--scenario", "push-recovery", "--command", "2.0:sit"], "unknown controller"),
     (["--scenario", "push-recovery", "--command", "soon:crouch"], "malformed command"),
     (["--scenario", "push-recovery", "--push-band", "huge"], "unknown push band"),
-    (["--scenario", "push-recovery", "--push-duration", "-1"], "--push-duration must be"),
+    (["--scenario", "push-recovery", "--push-duration", "-1"], "--push-duration: expected a non-negative"),
     (["--scenario", "getup-prone", "--model", "skeleton"], "get-up repertoire"),
     (["--scenario", "push-recovery", "--preconditions", "no/such/folder"], "not a folder"),
 ])

@@ -118,35 +118,63 @@ def _support_strip(model: Model, points: np.ndarray, valid: np.ndarray) -> np.nd
     return np.c_[ring, np.full(len(ring), 0.002)]
 
 
+class RunLogger:
+    """Streams a supervisor run into a `.rrd` file as it goes: hand `log_steps` to
+    `Supervisor.reset(on_flush=...)` and the recording grows on disk while the run's memory
+    stays bounded; `close` logs what is still held and the events."""
+
+    def __init__(self, model: Model, path, names, priorities, learned=(), title: str = "",
+                 fps: float = 50.0):
+        self.path = pathlib.Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.model, self.names, self.priorities = model, list(names), np.asarray(priorities)
+        self.learned = tuple(learned)
+        self.rec = rr.RecordingStream("mjx-compose", recording_id=title or None)
+        self.rec.save(self.path, default_blueprint=blueprint(bool(self.learned)))
+        _log_static(self.rec, model)
+        self.stride = max(1, int(round(1.0 / (fps * model.dt))))
+        self._last_active = None
+        self._events_logged = 0
+
+    def log_steps(self, arrays: dict, first_step: int) -> None:
+        """Steps `first_step`, `first_step + 1`, ... (`Record.arrays()` of them)."""
+        if len(arrays["time"]) == 0:
+            return
+        _log_bids(self.rec, self, arrays)
+        self._last_active = _log_active(self.rec, self.names, arrays, self._last_active)
+        steps = first_step + np.arange(len(arrays["time"]))
+        _log_figure(self.rec, self.model, arrays, np.flatnonzero(steps % self.stride == 0))
+
+    def log_events(self, events) -> None:
+        for event in events[self._events_logged:]:
+            self.rec.set_time(TIMELINE, duration=event.time)
+            level = "WARN" if event.kind in ("guard", "diverged", "request-expired") else "INFO"
+            self.rec.log("supervisor/events", rr.TextLog(f"[{event.kind}] {event.text}",
+                                                         level=level))
+        self._events_logged = len(events)
+
+    def close(self, record: Record) -> pathlib.Path:
+        """Logs the steps `record` still holds and its events, and closes the file."""
+        self.log_steps(record.arrays(), record.flushed)
+        self.log_events(record.events)
+        self.rec.flush()
+        self.rec.disconnect()
+        return self.path
+
+
 def log_run(record: Record, model: Model, path, fps: float = 50.0, title: str = "") -> pathlib.Path:
-    """Writes the run to `path` (.rrd) and returns the path."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rec = rr.RecordingStream("mjx-compose", recording_id=title or None)
-    rec.save(path, default_blueprint=blueprint(bool(record.learned)))
-    arrays = record.arrays()
-    time = arrays["time"]
-    _log_bids(rec, record, arrays)
-    _log_active(rec, record, arrays)
-    for event in record.events:
-        rec.set_time(TIMELINE, duration=event.time)
-        level = "WARN" if event.kind in ("guard", "diverged", "request-expired") else "INFO"
-        rec.log("supervisor/events", rr.TextLog(f"[{event.kind}] {event.text}", level=level))
-    _log_static(rec, model)
-    stride = max(1, int(round(1.0 / (fps * model.dt))))
-    frames = np.arange(0, len(time), stride)
-    _log_figure(rec, model, arrays, frames)
-    rec.flush()
-    rec.disconnect()
-    return path
+    """Writes the steps `record` holds to `path` (.rrd) and returns the path."""
+    logger = RunLogger(model, path, record.names, record.priorities, record.learned, title, fps)
+    return logger.close(record)
 
 
-def _log_bids(rec, record: Record, arrays) -> None:
+def _log_bids(rec, run, arrays) -> None:
+    """`run`: anything with the run's `names`, `priorities` and `learned` controllers."""
     time = arrays["time"]
-    for i, name in enumerate(record.names):
+    for i, name in enumerate(run.names):
         rec.send_columns(f"bids/margin/{name}", indexes=[rr.TimeColumn(TIMELINE, duration=time)],
                          columns=rr.Scalars.columns(scalars=arrays["margin"][:, i]))
-        if name in record.learned:  # what the hand-written test says beside the learned one
+        if name in run.learned:  # what the hand-written test says beside the learned one
             rec.send_columns(f"bids/manual_margin/{name}",
                              indexes=[rr.TimeColumn(TIMELINE, duration=time)],
                              columns=rr.Scalars.columns(scalars=arrays["manual_margin"][:, i]))
@@ -155,18 +183,20 @@ def _log_bids(rec, record: Record, arrays) -> None:
             rec.send_columns(f"bids/priority/{name}",
                              indexes=[rr.TimeColumn(TIMELINE, duration=time[bidding])],
                              columns=rr.Scalars.columns(
-                                 scalars=np.full(bidding.sum(), record.priorities[i])))
+                                 scalars=np.full(bidding.sum(), run.priorities[i])))
             rec.log(f"bids/priority/{name}", rr.SeriesPoints(marker_sizes=2.0), static=True)
 
 
-def _log_active(rec, record: Record, arrays) -> None:
+def _log_active(rec, names, arrays, last: int | None = None) -> int:
+    """Logs each change of the active controller (`last`: the one active before these
+    steps); returns the last one active."""
     active, time = arrays["active"], arrays["time"]
-    if len(active) == 0:
-        return
-    changes = np.flatnonzero(np.r_[True, active[1:] != active[:-1]])
-    rec.send_columns("supervisor/active", indexes=[rr.TimeColumn(TIMELINE, duration=time[changes])],
-                     columns=rr.StateChange.columns(
-                         state=[record.names[a] for a in active[changes]]))
+    changes = np.flatnonzero(np.r_[active[0] != last, active[1:] != active[:-1]])
+    if len(changes):
+        rec.send_columns("supervisor/active",
+                         indexes=[rr.TimeColumn(TIMELINE, duration=time[changes])],
+                         columns=rr.StateChange.columns(state=[names[a] for a in active[changes]]))
+    return int(active[-1])
 
 
 def _log_figure(rec, model: Model, arrays, frames: np.ndarray) -> None:

@@ -6,7 +6,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 
+from mjx_compose.app import checks
+from mjx_compose.app.demo import DEMO_PUSH_SEED
+from mjx_compose.app.viewer import rerun_command
 from mjx_compose.errors import UserError
 
 
@@ -35,6 +39,13 @@ def cmd_models(args) -> int:
 def cmd_run(args) -> int:
     if args.scenario:
         return _run_scenario(args)
+    given = [flag for flag, value in (("--rrd", args.rrd), ("--command", args.command),
+                                      ("--push-band", args.push_band))
+             if value is not None] + (["--preconditions"] if args.preconditions != "manual" else [])
+    if given:
+        raise UserError(f"{', '.join(given)} {'needs' if len(given) == 1 else 'need'} "
+                        f"--scenario (a supervisor run); one "
+                        f"controller runs alone with its manual pre-conditions")
     from mjx_compose.app import single
     args.seconds = 4.0 if args.seconds is None else args.seconds
     args.push_force = 0.0 if args.push_force is None else args.push_force
@@ -57,6 +68,8 @@ def _run_scenario(args) -> int:
     from mjx_compose.supervisor import parse_command
 
     commands = [parse_command(c) for c in args.command or []]
+    if args.rrd is not None:
+        checks.output_file(args.rrd, "--rrd")
     result, _ = scenarios.run_scenario(
         args.model, args.scenario, args.seed, 10.0 if args.seconds is None else args.seconds,
         commands, args.preconditions, args.push_force, args.push_direction, args.push_band,
@@ -82,11 +95,17 @@ def _start_distributed(args) -> None:
 
 
 def cmd_sample(args) -> int:
+    checks.output_folder(args.out, "--out")
     if args.coordinator:  # before anything creates a JAX array (some modules do on import)
         _start_distributed(args)
     from mjx_compose.app import sample_job
     from mjx_compose.sampler import SamplerConfig
 
+    if args.min_force > args.max_force:
+        raise UserError(f"--min-force {args.min_force:g} exceeds --max-force {args.max_force:g}")
+    if args.coordinator and (args.num_processes is None or args.process_id is None
+                             or not 0 <= args.process_id < args.num_processes):
+        raise UserError("--coordinator needs --num-processes N and --process-id from 0 to N-1")
     config = SamplerConfig(perturb_seconds=args.perturb_seconds, min_force=args.min_force,
                            max_force=args.max_force,
                            max_target_offset=args.max_offset, time_limit=args.time_limit,
@@ -110,15 +129,21 @@ def cmd_sample(args) -> int:
 def cmd_inspect(args) -> int:
     from mjx_compose import dataset
 
-    (x, y, meta), diverged = dataset.load(args.data, diverged=True)
+    (x, y, meta), diverged = dataset.load(checks.input_folder(args.data, "--data"),
+                                          diverged=True)
     info = {k: meta[k] for k in ("model", "controller", "seed", "n", "n_success", "n_failure",
                                  "n_diverged", "config")}
     info.update(path=args.data, n_features=x.shape[1], feature_names=meta["feature_names"])
     text = (f"{args.data}: {meta['model']}/{meta['controller']}, seed {meta['seed']}, "
             f"{meta['n']} samples: {meta['n_success']} success, {meta['n_failure']} failure, "
-            f"{meta['n_diverged']} diverged; {x.shape[1]} features")
+            f"{meta['n_diverged']} diverged; {x.shape[1]} features:\n"
+            + _wrapped(meta["feature_names"]))
     _emit(args, info, text)
     return 0
+
+
+def _wrapped(words, width: int = 88) -> str:
+    return textwrap.fill(", ".join(words), width, initial_indent="  ", subsequent_indent="  ")
 
 
 def _gamma(value: str):
@@ -133,28 +158,15 @@ def _gamma(value: str):
     return gamma
 
 
-def _check_c(value: float) -> float:
-    if not value > 0 or value == float("inf"):
-        raise UserError(f"--C must be a positive number, got {value}")
-    return value
-
-
-def _check_rates(args) -> None:
-    for name, value in (("--target-precision", args.target_precision),
-                        ("--min-recall", args.min_recall)):
-        if not 0.0 <= value <= 1.0:
-            raise UserError(f"{name} must be between 0 and 1, got {value}")
-
-
 def cmd_train(args) -> int:
     from learning import train
 
-    _check_rates(args)
-
+    checks.input_folder(args.data, "--data")
+    checks.output_folder(args.out, "--out")
     if args.backend not in train.BACKENDS:
         raise UserError(f"unknown backend {args.backend!r}; known: {', '.join(train.BACKENDS)}")
     r = train.train(args.data, args.out, kernel=args.kernel, backend=args.backend,
-                    C=_check_c(args.C), gamma=_gamma(args.gamma),
+                    C=args.C, gamma=_gamma(args.gamma),
                     class_weight="balanced" if args.balanced else None,
                     target_precision=args.target_precision, seed=args.seed,
                     min_recall=args.min_recall)
@@ -171,10 +183,13 @@ def cmd_train(args) -> int:
 def cmd_compare(args) -> int:
     from learning import train
 
-    _check_rates(args)
-
+    checks.input_folder(args.data, "--data")
+    if args.test is not None:
+        checks.input_folder(args.test, "--test")
     kernels = [k.strip() for k in args.kernels.split(",") if k.strip()]
-    r = train.compare(args.data, kernels=kernels, test=args.test, C=_check_c(args.C),
+    if not kernels:
+        raise UserError("--kernels: give at least one kernel")
+    r = train.compare(args.data, kernels=kernels, test=args.test, C=args.C,
                       gamma=_gamma(args.gamma), target_precision=args.target_precision,
                       seed=args.seed, class_weight="balanced" if args.balanced else None,
                       min_recall=args.min_recall)
@@ -188,7 +203,8 @@ def cmd_view(args) -> int:
     from mjx_compose import dataset
     from viz.dataset_view import log_dataset
 
-    x, y, meta = dataset.load(args.data)
+    checks.output_file(args.rrd, "--rrd")
+    x, y, meta = dataset.load(checks.input_folder(args.data, "--data"))
     pre = None
     if args.precondition:
         from learning.precondition import load
@@ -198,13 +214,15 @@ def cmd_view(args) -> int:
     path = log_dataset(x, y, meta, features, args.rrd, pre)
     _emit(args, {"rrd": str(path), "n": int(len(y)), "features": features},
           f"{len(y)} starts ({int((y > 0).sum())} successes) in {features[0]} vs {features[1]}"
-          f"{' with the learned margin' if pre else ''} -> {path}  (open it with: rerun {path})")
+          f"{' with the learned margin' if pre else ''} -> {path}  (open it with: "
+          f"{rerun_command(path)})")
     return 0
 
 
 def cmd_demo(args) -> int:
     from mjx_compose.app.demo import run_demo
 
+    checks.output_folder(args.out, "--out")
     quiet = lambda *_: None  # noqa: E731
     summary = run_demo(args.out, args.n, args.seed, args.push_seed, progress=not args.json,
                        say=quiet if args.json else print)
@@ -213,109 +231,174 @@ def cmd_demo(args) -> int:
     return 0
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows an option's default after its help, where it has one worth showing."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        shown = action.default is not None and action.default is not False \
+            and action.default is not argparse.SUPPRESS
+        if shown and "%(default)" not in text and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
+
+    def _split_lines(self, text, width):  # never break a controller's name at its hyphens
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+    def _fill_text(self, text, width, indent):
+        return textwrap.fill(" ".join(text.split()), width, initial_indent=indent,
+                             subsequent_indent=indent, break_on_hyphens=False)
+
+
+def _names() -> dict:
+    from controllers.registry import REGISTRY
+    from learning.kernels import KERNELS
+    from mjx_compose.app.scenarios import PUSH_BANDS, SCENARIOS
+    from mjx_compose.model import MODEL_NAMES
+
+    return {"models": ", ".join(MODEL_NAMES), "kernels": ", ".join(KERNELS),
+            "scenarios": ", ".join(SCENARIOS), "bands": ", ".join(
+                f"{b} {lo:.0f}-{hi:.0f} N" for b, (lo, hi) in PUSH_BANDS.items()),
+            "controllers": "; ".join(f"{m}: {', '.join(sorted(c))}"
+                                     for m, c in REGISTRY.items())}
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="mjx-compose", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    p = sub.add_parser("models", help="list the models with DOF count and total mass")
-    p.add_argument("--model", help="only this model")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_models)
-
-    p = sub.add_parser("run", help="run a scenario under the supervisor (--scenario), or one "
-                       "controller on one figure (--controller)")
-    p.add_argument("--model", default="planar")
-    p.add_argument("--scenario", help="push-recovery, getup-prone or getup-supine")
-    p.add_argument("--controller", default="balance", help="without --scenario: run only this")
-    p.add_argument("--seed", type=int, default=0, help="scenario seed (the random push)")
-    p.add_argument("--seconds", type=float, help="simulated seconds (10 for a scenario, else 4)")
-    p.add_argument("--command", action="append", metavar="TIME:CONTROLLER",
-                   help="a user command, e.g. 2.0:crouch (repeatable)")
-    p.add_argument("--preconditions", default="manual",
-                   help="'manual', or a folder of learned pre-conditions (one per sub-folder)")
-    p.add_argument("--rrd", help="save a Rerun recording of the run here")
-    p.add_argument("--push-band", help="push-recovery: draw the push from small, medium or large")
-    p.add_argument("--push-force", type=float, help="N, on the pelvis (scenario: random)")
-    p.add_argument("--push-direction", type=float,
-                   help="degrees in the ground plane, 0 = forward (+x), 90 = left")
-    p.add_argument("--push-start", type=float, default=0.5)
-    p.add_argument("--push-duration", type=float, default=0.2)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_run)
-
     from mjx_compose.app.sample_job import DEFAULT_CHUNK_TIMEOUT
     from mjx_compose.sampler import SamplerConfig
+
+    names = _names()
+    parser = _Parser(prog="mjx-compose", description=__doc__, formatter_class=_HelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    add = lambda *a, **k: sub.add_parser(*a, formatter_class=_HelpFormatter, **k)  # noqa: E731
+    json_help = "print one JSON object instead of the summary"
+
+    p = add("models", help="list the models with DOF count and total mass")
+    p.add_argument("--model", help=f"only this model ({names['models']})")
+    p.add_argument("--json", action="store_true", help=json_help)
+    p.set_defaults(func=cmd_models)
+
+    p = add("run", help="run a scenario under the supervisor (--scenario), or one "
+            "controller on one figure (--controller)",
+            description="With --scenario: the supervisor drives the figure with the model's "
+            f"whole repertoire; scenarios: {names['scenarios']}. Without: one controller "
+            f"from its nominal state. Controllers: {names['controllers']}.")
+    p.add_argument("--model", default="planar", help=f"the figure ({names['models']})")
+    p.add_argument("--scenario", help=f"one of {names['scenarios']}")
+    p.add_argument("--controller", default="balance",
+                   help="without --scenario: run only this controller")
+    p.add_argument("--seed", type=checks.seed, default=0,
+                   help="scenario seed (draws the random push)")
+    p.add_argument("--seconds", type=checks.positive,
+                   help="simulated seconds (default: 10 for a scenario, 4 for one controller)")
+    p.add_argument("--command", action="append", metavar="TIME:CONTROLLER",
+                   help="a user command at TIME seconds, e.g. 1.5:protective-step "
+                   "(repeatable): the controller's priority is raised and a bid starts")
+    p.add_argument("--preconditions", default="manual",
+                   help="'manual', or a folder of learned pre-conditions (one per sub-folder, "
+                   "as `mjx-compose train` writes them)")
+    p.add_argument("--rrd", help="save a Rerun recording of the run to this file")
+    p.add_argument("--push-band", help=f"push-recovery: draw the push from one band "
+                   f"({names['bands']}; default: all)")
+    p.add_argument("--push-force", type=checks.non_negative,
+                   help="N on the pelvis (default: a scenario draws it, one controller 0)")
+    p.add_argument("--push-direction", type=checks.finite,
+                   help="degrees in the ground plane, 0 = forward (+x), 90 = left "
+                   "(default: a scenario draws it, one controller 0)")
+    p.add_argument("--push-start", type=checks.non_negative, default=0.5,
+                   help="s after the start")
+    p.add_argument("--push-duration", type=checks.non_negative, default=0.2, help="s")
+    p.add_argument("--json", action="store_true", help=json_help)
+    p.set_defaults(func=cmd_run)
+
     d = SamplerConfig()
-    p = sub.add_parser("sample", help="batch-label a pre-condition dataset")
-    p.add_argument("--model", required=True)
-    p.add_argument("--controller", required=True)
-    p.add_argument("--n", type=int, required=True, help="number of samples")
-    p.add_argument("--seed", type=int, default=0)
+    p = add("sample", help="batch-label a pre-condition dataset",
+            description="Perturb the controller's nominal state n times, run the controller "
+            "from each start in batched MJX rollouts and label it success or failure; "
+            f"resumable. Controllers: {names['controllers']}.")
+    p.add_argument("--model", required=True, help=f"the figure ({names['models']})")
+    p.add_argument("--controller", required=True, help="the controller to label")
+    p.add_argument("--n", type=checks.positive_int, required=True, help="number of samples")
+    p.add_argument("--seed", type=checks.seed, default=0,
+                   help="sample i draws its randomness from (seed, i)")
     p.add_argument("--out", required=True, help="dataset folder")
-    p.add_argument("--min-force", type=float, default=d.min_force, help="N, push lower bound")
-    p.add_argument("--max-force", type=float, default=d.max_force, help="N, push bound")
-    p.add_argument("--max-offset", type=float, default=d.max_target_offset,
+    p.add_argument("--min-force", type=checks.non_negative, default=d.min_force,
+                   help="N, push lower bound")
+    p.add_argument("--max-force", type=checks.non_negative, default=d.max_force,
+                   help="N, push upper bound")
+    p.add_argument("--max-offset", type=checks.non_negative, default=d.max_target_offset,
                    help="rad, joint target offset bound")
-    p.add_argument("--perturb-seconds", type=float, default=d.perturb_seconds)
-    p.add_argument("--time-limit", type=float, default=d.time_limit,
+    p.add_argument("--perturb-seconds", type=checks.non_negative, default=d.perturb_seconds,
+                   help="s of push and offset targets before the controller takes over")
+    p.add_argument("--time-limit", type=checks.positive, default=d.time_limit,
                    help="s of controller rollout before a sample counts as failed")
-    p.add_argument("--settle-seconds", type=float, default=d.settle_seconds)
-    p.add_argument("--chunk-size", type=int, default=d.chunk_size)
-    p.add_argument("--chunk-timeout", type=float, default=DEFAULT_CHUNK_TIMEOUT,
-                   help="s; a chunk running longer ends the run with an error")
+    p.add_argument("--settle-seconds", type=checks.positive, default=d.settle_seconds,
+                   help="s the post-conditions must hold for a success")
+    p.add_argument("--chunk-size", type=checks.positive_int, default=d.chunk_size,
+                   help="samples per compiled call and per shard file")
+    p.add_argument("--chunk-timeout", type=checks.positive, default=DEFAULT_CHUNK_TIMEOUT,
+                   help="s; a chunk running longer ends the run with exit 3")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace a dataset with another config in --out")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--json", action="store_true")
+                   help="replace a dataset with another config (or a damaged one) in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help=json_help)
     p.add_argument("--coordinator", help="HOST:PORT of process 0, to sample across hosts "
                    "with jax.distributed (run the same command on every host)")
-    p.add_argument("--num-processes", type=int, help="with --coordinator: hosts in all")
+    p.add_argument("--num-processes", type=checks.positive_int,
+                   help="with --coordinator: hosts in all")
     p.add_argument("--process-id", type=int, help="with --coordinator: this host's rank")
     p.set_defaults(func=cmd_sample)
 
     for name in ("train", "compare"):
-        p = sub.add_parser(name, help="fit and save a learned pre-condition" if name == "train"
-                           else "train both backends per kernel on one split and compare")
-        p.add_argument("--data", required=True, help="dataset folder")
+        p = add(name, help="fit and save a learned pre-condition" if name == "train"
+                else "train both backends per kernel on one split and compare")
+        p.add_argument("--data", required=True, help="dataset folder (`mjx-compose sample`)")
         if name == "train":
             p.add_argument("--out", required=True, help="folder for the learned pre-condition")
-            p.add_argument("--kernel", default="rbf")
+            p.add_argument("--kernel", default="rbf", help=f"one of {names['kernels']}")
             p.add_argument("--backend", default="jax", help="jax or sklearn")
         else:
-            p.add_argument("--kernels", default="linear,poly,rbf")
+            p.add_argument("--kernels", default="linear,poly,rbf",
+                           help=f"comma-separated, of {names['kernels']}")
             p.add_argument("--test", help="score on this dataset instead of a held-out split")
-        p.add_argument("--C", type=float, default=1.0)
-        p.add_argument("--gamma", default="scale")
+        p.add_argument("--C", type=checks.positive, default=1.0, help="SVM regularization")
+        p.add_argument("--gamma", default="scale",
+                       help="kernel width: 'scale', 'auto' or a positive number")
         p.add_argument("--balanced", action="store_true", help="class_weight='balanced'")
-        p.add_argument("--target-precision", type=float, default=0.98)
-        p.add_argument("--min-recall", type=float, default=0.5,
+        p.add_argument("--target-precision", type=checks.fraction, default=0.98,
+                       help="the operating threshold is the lowest one reaching this precision "
+                       "on held-out data")
+        p.add_argument("--min-recall", type=checks.fraction, default=0.5,
                        help="the threshold keeps at least this share of held-out successes")
-        p.add_argument("--seed", type=int, default=0)
-        p.add_argument("--json", action="store_true")
+        p.add_argument("--seed", type=checks.seed, default=0, help="seed of the data split")
+        p.add_argument("--json", action="store_true", help=json_help)
         p.set_defaults(func=cmd_train if name == "train" else cmd_compare)
 
-    p = sub.add_parser("view", help="a dataset's starts in two features (and a learned "
-                       "pre-condition's margin over them) as a Rerun recording")
+    p = add("view", help="a dataset's starts in two features (and a learned "
+            "pre-condition's margin over them) as a Rerun recording")
     p.add_argument("--data", required=True, help="dataset folder")
     p.add_argument("--features", default="com_offset_x,com_vel_x",
-                   help="two feature names (see `mjx-compose inspect`)")
+                   help="two feature names (`mjx-compose inspect --data DIR` lists them)")
     p.add_argument("--precondition", help="a learned pre-condition folder to overlay")
     p.add_argument("--rrd", required=True, help="where to save the recording")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=json_help)
     p.set_defaults(func=cmd_view)
 
-    p = sub.add_parser("demo", help="the main job on small defaults: sample, train and compare, "
-                       "then push-recovery with learned pre-conditions, saved for Rerun")
-    p.add_argument("--out", default="runs/demo")
-    p.add_argument("--n", type=int, default=1024, help="samples per controller")
-    p.add_argument("--seed", type=int, default=0, help="sampler seed")
-    p.add_argument("--push-seed", type=int, default=3)
-    p.add_argument("--json", action="store_true")
+    p = add("demo", help="the main job on small defaults: sample, train and compare, "
+            "then push-recovery with learned pre-conditions, saved for Rerun")
+    p.add_argument("--out", default="runs/demo", help="folder for datasets, "
+                   "pre-conditions and recordings")
+    p.add_argument("--n", type=checks.positive_int, default=1024,
+                   help="samples per controller (at least 128)")
+    p.add_argument("--seed", type=checks.seed, default=0, help="sampler seed")
+    p.add_argument("--push-seed", type=checks.seed, default=DEMO_PUSH_SEED,
+                   help="seed of the large push in the push-recovery run")
+    p.add_argument("--json", action="store_true", help=json_help)
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("inspect", help="check a dataset folder and summarize it")
-    p.add_argument("--data", required=True)
-    p.add_argument("--json", action="store_true")
+    p = add("inspect", help="check a dataset folder and summarize it (with its feature names)")
+    p.add_argument("--data", required=True, help="dataset folder")
+    p.add_argument("--json", action="store_true", help=json_help)
     p.set_defaults(func=cmd_inspect)
     return parser
 
@@ -329,13 +412,22 @@ def main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         # Worker threads may still be inside XLA: leave without waiting for them.
-        _hard_exit("interrupted; finished shards are kept, rerun the same command to resume", 130)
+        _hard_exit(_interrupted(argv), 130)
     except RuntimeError as err:
         from mjx_compose.app.sample_job import ChunkTimeout
 
         if isinstance(err, ChunkTimeout):
             _hard_exit(str(err), 3)
         raise
+
+
+def _interrupted(argv) -> str:
+    command = (sys.argv[1:] if argv is None else list(argv))[:1]
+    if command == ["sample"]:
+        return "interrupted; finished shards are kept: rerun the same command to resume"
+    if command == ["demo"]:
+        return "interrupted; finished datasets are kept: rerun the demo to resume"
+    return "interrupted"
 
 
 def _hard_exit(message: str, code: int):

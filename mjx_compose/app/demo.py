@@ -14,15 +14,21 @@ import pathlib
 import time
 
 DEMO_CONTROLLERS = ("balance", "crouch-to-stand")
+# A large forward push (seed 2 of the large band, 302 N): the figure falls onto hands and
+# knees and gets up (prone-to-kneel, kneel-to-crouch, crouch-to-stand, balance), so every
+# hand-over and bid of the composition is in the recording. The summary says how often the
+# learned margins answered: only where the state lies within their training data.
+DEMO_PUSH_BAND, DEMO_PUSH_SEED = "large", 2
 
 
-def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
+def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = DEMO_PUSH_SEED,
              progress: bool = True, say=print) -> dict:
     from learning import train
     from learning.precondition import load
     from mjx_compose import dataset
     from viz.dataset_view import log_dataset
     from mjx_compose.app import sample_job, scenarios
+    from mjx_compose.app.viewer import rerun_command
     from mjx_compose.errors import UserError
     from mjx_compose.sampler import SamplerConfig
 
@@ -34,9 +40,10 @@ def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
     out = pathlib.Path(out)
     start = time.perf_counter()
     summary = {"out": str(out), "datasets": {}, "comparisons": {}}
+    say(f"[1/3] sampling {n} perturbed starts per controller (planar robot, seed {seed})")
     for controller in DEMO_CONTROLLERS:
         data = out / "data" / controller
-        say(f"[1/3] sampling {n} perturbed starts for {controller} -> {data}")
+        say(f"      {controller} -> {data}")
         try:
             s = sample_job.run("planar", controller, n, seed, data, SamplerConfig(),
                                progress=progress)
@@ -46,11 +53,14 @@ def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
                                overwrite=True, progress=progress)
         summary["datasets"][controller] = {k: s[k] for k in ("n", "n_success", "n_failure",
                                                              "n_diverged", "wall_s")}
+        how = ("already complete: reused" if s["already_complete"]
+               else f"sampled in {s['wall_s']:.1f} s")
         say(f"      {s['n_success']} successes, {s['n_failure']} failures, "
-            f"{s['n_diverged']} diverged ({s['wall_s']:.1f} s)")
+            f"{s['n_diverged']} diverged ({how})")
+    say("[2/3] JAX kernel SVM vs scikit-learn SVC (rbf, same split), per controller")
     for controller in DEMO_CONTROLLERS:
         data = out / "data" / controller
-        say(f"[2/3] {controller}: JAX kernel SVM vs scikit-learn SVC (rbf, same split)")
+        say(f"      {controller}:")
         comparison = train.compare(data, kernels=("rbf",))
         summary["comparisons"][controller] = comparison
         say(comparison_table(comparison))
@@ -60,16 +70,20 @@ def run_demo(out="runs/demo", n: int = 1024, seed: int = 0, push_seed: int = 3,
         view = log_dataset(*dataset.load(data), ["com_offset_x", "com_vel_x"],
                            out / f"{controller}-dataset.rrd", load(trained["out"]))
         summary.setdefault("dataset_views", []).append(str(view))
-        say(f"      dataset and learned margin (COM offset vs COM velocity): rerun {view}")
+        say(f"      dataset and learned margin (COM offset vs COM velocity): "
+            f"{rerun_command(view)}")
     rrd = out / "demo.rrd"
-    say(f"[3/3] push-recovery (seed {push_seed}) with the learned pre-conditions")
+    say(f"[3/3] push-recovery with the learned pre-conditions: a {DEMO_PUSH_BAND} push "
+        f"(seed {push_seed}), so the figure falls and gets up")
     result, _ = scenarios.run_scenario("planar", "push-recovery", seed=push_seed,
+                                       push_band=DEMO_PUSH_BAND,
                                        preconditions=out / "preconditions", rrd=rrd,
                                        progress=progress)
     say(scenarios.describe(result))
     summary["run"] = result
     summary["wall_s"] = round(time.perf_counter() - start, 1)
-    say(f"demo done in {summary['wall_s']:.0f} s; open the recording with:  rerun {rrd}")
+    say(f"demo done in {summary['wall_s']:.0f} s; open the recording with:  "
+        f"{rerun_command(rrd)}")
     return summary
 
 

@@ -66,9 +66,46 @@ def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:
                               f"use --overwrite to replace it or choose another --out")
     done = 0
     while dataset.shard_path(folder, done).exists() and done < meta["n_shards"]:
-        dataset.read_shard(folder, done, len(meta["feature_names"]))  # whole, or an error
+        try:
+            dataset.read_shard(folder, done, len(meta["feature_names"]))  # whole, or an error
+        except UserError as err:
+            raise UserError(f"{err}; delete that shard to sample it again, or use --overwrite "
+                            f"to start the dataset over") from None
         done += 1
     return done
+
+
+class FolderLock:
+    """One `sample` at a time per dataset folder: a second one is refused at once, with
+    the first one's process id, instead of doing the same work beside it."""
+
+    def __init__(self, folder: pathlib.Path):
+        self.path = folder / ".lock"
+        self.file = None
+
+    def __enter__(self):
+        import fcntl
+        import os
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.file = open(self.path, "a+")
+        try:
+            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.file.seek(0)
+            holder = self.file.read().strip() or "another process"
+            self.file.close()
+            raise UserError(f"{self.path.parent}: another `sample` (pid {holder}) is writing "
+                            f"this dataset; wait for it to finish, then rerun to check it") \
+                from None
+        self.file.seek(0)
+        self.file.truncate()
+        self.file.write(str(os.getpid()))
+        self.file.flush()
+        return self
+
+    def __exit__(self, *exc):
+        self.file.close()  # closing releases the lock; the empty file stays
 
 
 def _read_outcomes(folder: pathlib.Path, meta: dict, shards: int) -> list[np.ndarray]:
@@ -106,7 +143,20 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__},
     }
     writer = jax.process_index() == 0  # under jax.distributed only process 0 writes
-    done = _prepare_folder(folder, meta, overwrite) if writer else 0
+    if not writer:
+        return _sample(model, controller, n, seed, folder, config, meta, writer, 0, progress,
+                       chunk_timeout)
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: exists and is not a folder")
+    with FolderLock(folder):
+        done = _prepare_folder(folder, meta, overwrite)
+        return _sample(model, controller, n, seed, folder, config, meta, writer, done, progress,
+                       chunk_timeout)
+
+
+def _sample(model, controller, n: int, seed: int, folder: pathlib.Path, config, meta: dict,
+            writer: bool, done: int, progress: bool, chunk_timeout: float) -> dict:
+    n_shards = meta["n_shards"]
     if jax.process_count() > 1:  # every process must walk the same chunks
         from jax.experimental import multihost_utils
 
@@ -128,24 +178,22 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     successes = _counts(outcomes)["n_success"]
     sampled = 0
     try:
+        _wait(pool.submit(sampler.prepare), bar, "compiling (cached for later runs)",
+              chunk_timeout, "compiling the sampler")
         for i in range(done, n_shards):
             lo, hi = i * config.chunk_size, min((i + 1) * config.chunk_size, n)
             future = pool.submit(sampler.run, np.arange(lo, hi), config, seed)
-            try:
-                batch = future.result(timeout=chunk_timeout)
-            except concurrent.futures.TimeoutError:
-                raise ChunkTimeout(
-                    f"chunk {i} (samples {lo}-{hi - 1}) did not finish within {chunk_timeout:.0f} s;"
-                    f" shards 0-{i - 1} are valid; rerun the same command to resume") from None
+            batch = _wait(future, bar, f"sampling chunk {i + 1}/{n_shards}", chunk_timeout,
+                          f"chunk {i} (samples {lo}-{hi - 1})",
+                          f"shards 0-{i - 1} are valid; " if i else "")
             if writer:
                 dataset.write_shard(folder, i, batch)
             sampled += hi - lo
             outcomes.append(batch.outcome)
             successes += int(np.sum(batch.outcome == SUCCESS))
             if bar is not None:
-                bar.set_description("sampling")
                 bar.update(hi - lo)
-                bar.set_postfix(success=f"{successes / max(bar.n, 1):.2f}")
+                bar.set_postfix(success=f"{successes / max(bar.n - done * config.chunk_size, 1):.2f}")
     finally:
         pool.shutdown(wait=False)
         if bar is not None:
@@ -162,10 +210,27 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
             "resumed_shards": done, "out": str(folder), "already_complete": False}
 
 
+def _wait(future, bar, phase: str, timeout: float, what: str, valid: str = ""):
+    """The future's result, refreshing the bar each second with the phase and the time
+    it has taken (the count moves when a chunk is written); `ChunkTimeout` after
+    `timeout` s."""
+    start = time.perf_counter()
+    while True:
+        left = timeout - (time.perf_counter() - start)
+        try:
+            return future.result(timeout=max(0.0, min(1.0, left)))
+        except concurrent.futures.TimeoutError:
+            if left <= 1.0:
+                raise ChunkTimeout(f"{what} did not finish within {timeout:.0f} s; {valid}"
+                                   f"rerun the same command to resume") from None
+        if bar is not None:
+            bar.set_description(f"{phase}, {time.perf_counter() - start:.0f} s")
+
+
 def _progress_bar(total: int, initial: int, enabled: bool):
     if not enabled:
         return None
     from tqdm import tqdm
 
     return tqdm(total=total, initial=initial, unit="sample", dynamic_ncols=True,
-                desc="compiling, sampling", smoothing=0.3)
+                desc="starting", smoothing=0.3)

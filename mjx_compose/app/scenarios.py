@@ -19,6 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
+from mjx_compose.app.viewer import rerun_command
 from mjx_compose.errors import UserError, unknown_name
 from mjx_compose.model import Model, load_model
 from mjx_compose.supervisor import Record, Supervisor, UserCommand
@@ -26,6 +27,10 @@ from mjx_compose.supervisor import Record, Supervisor, UserCommand
 SCENARIOS = ("push-recovery", "getup-prone", "getup-supine")
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
+# A run holds at most twice this many simulated seconds of its record in memory; older
+# steps go to the recording as the run goes, so a run of any length fits (about 4.5 KB a
+# step: 10 s hold 5,000 steps, 22 MB).
+RECORD_WINDOW_SECONDS = 10.0
 
 
 def random_push(model: Model, seed: int, band: str | None = None) -> tuple[float, float]:
@@ -126,7 +131,6 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         model, preconditions, names)
     supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned)
     qpos, qvel = start_state(model, scenario)
-    supervisor.reset(qpos, qvel, commands)
     push, force, direction = None, 0.0, 0.0
     if scenario == "push-recovery":
         force, direction = random_push(model, seed, push_band)
@@ -137,6 +141,16 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
             if not (math.isfinite(value) and value >= 0):
                 raise UserError(f"{name} must be a non-negative number, got {value}")
         push = pelvis_push(model, force, direction, push_start, push_duration)
+    supervisor.reset(qpos, qvel, commands,
+                     record_window=int(round(RECORD_WINDOW_SECONDS / model.dt)))
+    logger = None
+    if rrd is not None:  # streamed as the run goes (the record keeps a bounded window)
+        from viz.run_view import RunLogger
+
+        logger = RunLogger(model, rrd, names, supervisor.priorities, sorted(learned),
+                           title=f"{model_name}-{scenario}-{seed}")
+    answered = LearnedShare(names, learned)
+    supervisor.record.on_flush = answered.counting(None if logger is None else logger.log_steps)
     supervisor.warm_up()  # compile first: time the stepping only
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
@@ -150,6 +164,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": push_start, "push_duration_s": push_duration,
         "preconditions": {n: "learned" if n in learned else "manual" for n in names},
+        "learned_answered": answered.shares(record),
         "chain": record.chain(),
         "events": [e._asdict() for e in record.events],
         "ended_balanced": ended_balanced(record),
@@ -157,11 +172,43 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         "simulated_s": round(simulated, 3), "wall_s": round(wall, 3),
         "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,
     }
-    if rrd is not None:
-        from viz.run_view import log_run
-
-        result["rrd"] = str(log_run(record, model, rrd, title=f"{model_name}-{scenario}-{seed}"))
+    if logger is not None:
+        result["rrd"] = str(logger.close(record))
     return result, record
+
+
+class LearnedShare:
+    """For each learned pre-condition, the share of steps on which it answered: the state
+    lay within its training data, so its margin, not the manual one, was the bid's."""
+
+    def __init__(self, names: Sequence[str], learned):
+        self.slots = {n: names.index(n) for n in learned}
+        self.answered = dict.fromkeys(self.slots, 0)
+        self.steps = 0
+
+    def count(self, arrays: dict) -> None:
+        for name, i in self.slots.items():
+            self.answered[name] += int(np.sum(arrays["margin"][:, i]
+                                              != arrays["manual_margin"][:, i]))
+        self.steps += len(arrays["time"])
+
+    def counting(self, then=None):
+        """An `on_flush` that counts the steps let go, then hands them to `then`."""
+        def on_flush(arrays, first_step):
+            self.count(arrays)
+            if then is not None:
+                then(arrays, first_step)
+        return on_flush
+
+    def shares(self, record: Record) -> dict:
+        """With the steps `record` still holds."""
+        if not self.slots:
+            return {}
+        held = record.arrays()
+        steps = self.steps + len(held["time"])
+        return {name: round((self.answered[name] + int(np.sum(
+            held["margin"][:, i] != held["manual_margin"][:, i]))) / max(steps, 1), 4)
+            for name, i in self.slots.items()}
 
 
 def pelvis_push(model: Model, force: float, direction: float, start: float = PUSH_START,
@@ -195,8 +242,14 @@ def describe(result: dict) -> str:
     if learned:
         lines.append(f"learned pre-conditions: {', '.join(learned)}; manual (no learned "
                      f"one given): {', '.join(manual)}")
+        shares = ", ".join(f"{n} {100 * v:.0f}%" for n, v in result["learned_answered"].items())
+        lines.append(f"a learned margin answers only where the state lies within its training "
+                     f"data, else the manual one does; it answered on {shares} of the steps")
     for link in result["chain"]:
         lines.append(f"  {link['start']:6.2f} - {link['end']:6.2f} s  {link['controller']}")
+    if result["model"] == "skeleton":
+        lines.append("(the skeleton's repertoire is balance and default only so far: it does "
+                     "not step, fall or get up)")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:
@@ -204,5 +257,5 @@ def describe(result: dict) -> str:
     lines.append(f"{verdict}; {result['simulated_s']:.1f} s simulated in {result['wall_s']:.1f} s "
                  f"(real-time factor {result['real_time_factor']})")
     if "rrd" in result:
-        lines.append(f"recording: {result['rrd']}  (open it with: rerun {result['rrd']})")
+        lines.append(f"recording: {result['rrd']}  (open it with: {rerun_command(result['rrd'])})")
     return "\n".join(lines)

@@ -13,8 +13,8 @@ class UserCommand(NamedTuple):
 
 
 def parse_command(text: str) -> UserCommand:
-    """'2.0:sit' -> UserCommand(2.0, 'sit')."""
+    """'1.5:protective-step' -> UserCommand(1.5, 'protective-step')."""
     match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*:\s*([A-Za-z_][\w-]*)\s*", text)
     if not match:
-        raise UserError(f"malformed command {text!r}; expected TIME:CONTROLLER, e.g. 2.0:sit")
+        raise UserError(f"malformed command {text!r}; expected TIME:CONTROLLER, e.g. 1.5:protective-step")
     return UserCommand(float(match.group(1)), match.group(2))

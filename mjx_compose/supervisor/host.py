@@ -70,8 +70,8 @@ class Supervisor:
         self._blank_memory = [np.asarray(vector, np.float32) for vector, _ in flat]
         self._mj = mj = model.mj_model
         self.layout = tick_layout(len(self.names), mj.nu, mj.nq)
-        self._ok_at, self._done_at, self._winner_at = (
-            self.layout[k].start for k in ("ok", "done", "winner"))
+        self._ok_at, self._done_at, self._winner_at, self._time_at = (
+            self.layout[k].start for k in ("ok", "done", "winner", "time"))
         self._ctrl_at, self._springs_at, self._margins_at, self._memory_at = (
             self.layout[k] for k in ("ctrl", "springs", "margins", "memory"))
 
@@ -156,9 +156,12 @@ class Supervisor:
     # -- running -----------------------------------------------------------------------
 
     def reset(self, qpos, qvel, commands: Sequence[UserCommand] = (),
-              only: str | None = None) -> None:
+              only: str | None = None, record_window: int | None = None,
+              on_flush: Callable | None = None) -> None:
         """Places the figure at (qpos, qvel), with `default` active, and queues commands.
-        `only`: that controller stays active throughout and no bids run (to test one)."""
+        `only`: that controller stays active throughout and no bids run (to test one).
+        `record_window`, `on_flush`: the record holds at most twice that many steps and
+        hands older ones to `on_flush` (`Record`), so a run of any length fits in memory."""
         for command in commands:
             if command.controller not in self.names:
                 raise UserError(f"command {command.time}:{command.controller}: unknown "
@@ -188,7 +191,8 @@ class Supervisor:
         self._update_scores(0.0)
         self.record = Record(self.names, self.priorities, self.layout,
                              learned_bid=self._learned_bid,
-                             learned=tuple(self.names[i] for i in self.learned_slots))
+                             learned=tuple(self.names[i] for i in self.learned_slots),
+                             window=record_window, on_flush=on_flush)
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Views of the MjData fields each step touches (attribute access costs a wrapper),
@@ -320,13 +324,7 @@ class Supervisor:
         self._springs[:] = out[self._springs_at]
         self._pelvis_force[:] = self.force  # the only force applied
         self.manual_margins = out[self._margins_at]
-        record = self.record
-        if decision is None:
-            record.pending[len(record.ticks)] = handover
-        record.ticks.append(out)
-        record.decisions.append(decision)
-        record.bid.append(bid)
-        record.active.append(self.active)
+        self.record.append(out, decision, bid, self.active, out[self._time_at], handover)
         mujoco.mj_step(self._mj, self.data)
         # NaN fails every comparison, so these also catch NaN and inf.
         qvel, qpos = self._qvel, self._qpos
