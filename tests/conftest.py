@@ -1,4 +1,4 @@
-"""Shared, cached simulations: each compiled program is built once per test session.
+"""Shared, cached simulations: each compiled program is built once per test run.
 
 The persistent JAX compilation cache (`MJX_COMPOSE_CACHE_DIR`, see README) makes a
 second test run skip XLA compilation.

@@ -16,7 +16,7 @@ def upright_at_end(trace, i):
     return trace.up[i, -1, 2] > 0.95 and trace.com_pos[i, -1, 2] > 0.95
 
 
-@pytest.mark.parametrize("name", ["planar", "skeleton"])
+@pytest.mark.parametrize("name", ["planar", pytest.param("skeleton", marks=pytest.mark.slow)])
 def test_balance_stands_ten_seconds_unperturbed(name):
     trace = balance_runs(name)
     assert np.all(trace.finite[UNPUSHED])
@@ -28,7 +28,7 @@ def test_balance_stands_ten_seconds_unperturbed(name):
     assert trace.post[UNPUSHED, -1]
 
 
-@pytest.mark.parametrize("name", ["planar", "skeleton"])
+@pytest.mark.parametrize("name", ["planar", pytest.param("skeleton", marks=pytest.mark.slow)])
 def test_balance_recovers_from_a_small_push(name):
     trace = balance_runs(name)
     after = trace.time[SMALL] > PUSH_STOP
@@ -38,7 +38,7 @@ def test_balance_recovers_from_a_small_push(name):
     assert trace.post[SMALL, -1] and np.any(~trace.post[SMALL][after])
 
 
-@pytest.mark.parametrize("name", ["planar", "skeleton"])
+@pytest.mark.parametrize("name", ["planar", pytest.param("skeleton", marks=pytest.mark.slow)])
 def test_large_push_makes_expected_performance_report_failure(name):
     trace = balance_runs(name)
     pushed = trace.time[LARGE] >= PUSH_STOP
@@ -46,12 +46,14 @@ def test_large_push_makes_expected_performance_report_failure(name):
     assert not upright_at_end(trace, LARGE)
 
 
+@pytest.mark.slow
 def test_skeleton_recovers_from_a_small_sideways_push():
     trace = balance_runs("skeleton", direction=(0.0, 1.0))
     assert upright_at_end(trace, SMALL)
     assert abs(trace.com_pos[SMALL, -1, 1]) < 0.05
 
 
+@pytest.mark.slow
 def test_default_controller_relaxes_a_lying_figure(planar):
     ctrl = make_controller("planar", "default")
     qpos, qvel = ctrl.nominal_state(planar)

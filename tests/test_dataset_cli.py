@@ -17,6 +17,8 @@ import mjx_compose
 from controllers import make_controller
 from mjx_compose import dataset, sampler
 
+pytestmark = pytest.mark.slow  # sampling and training in subprocesses
+
 N, CHUNK = 160, 32
 SAMPLE_ARGS = ["--model", "planar", "--controller", "balance", "--n", str(N), "--seed", "5",
                "--chunk-size", str(CHUNK), "--time-limit", "2.0", "--no-progress"]

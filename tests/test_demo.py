@@ -2,7 +2,11 @@
 
 import json
 
+import pytest
+
 from test_cli import mjx_compose
+
+pytestmark = pytest.mark.slow  # sampling and training in subprocesses
 
 
 def test_demo_runs_end_to_end_and_replaces_its_own_stale_datasets(tmp_path):

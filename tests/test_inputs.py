@@ -4,12 +4,33 @@ option takes."""
 
 import argparse
 import json
-import os
 import time
 
 import pytest
 
 from test_cli import mjx_compose
+
+
+class _Result:
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def in_process(*args) -> _Result:
+    """`mjx-compose ARGS` in this process (seconds faster than a new one): for input that
+    must be refused before any work, where a new process would mostly cost JAX's start."""
+    import contextlib
+    import io
+
+    from mjx_compose.app.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exit_:  # --help
+            code = exit_.code
+    return _Result(code, out.getvalue(), err.getvalue())
 
 
 def _refused(out, message: str) -> None:
@@ -33,7 +54,7 @@ def test_a_seed_out_of_range_is_refused_before_any_work(args, tmp_path):
     args = [str(out_dir) if a == "OUT" else str(tmp_path) if a == "DATA" else a for a in args]
     if args[0] in ("sample", "demo"):
         args += ["--out", str(out_dir)]
-    _refused(mjx_compose(*args), "seed")
+    _refused(in_process(*args), "seed")
     assert not out_dir.exists()  # no meta.json for the next command to trip over
 
 
@@ -64,7 +85,7 @@ def test_a_seed_out_of_range_is_refused_before_any_work(args, tmp_path):
 def test_numbers_out_of_range_name_their_flag(args, message, tmp_path):
     out_dir = tmp_path / "out"
     args = [str(out_dir) if a == "OUT" else str(tmp_path) if a == "DATA" else a for a in args]
-    _refused(mjx_compose(*args), message)
+    _refused(in_process(*args), message)
     assert not out_dir.exists()
 
 
@@ -80,14 +101,14 @@ def test_numbers_out_of_range_name_their_flag(args, message, tmp_path):
 def test_an_output_path_that_cannot_be_written_is_refused_before_any_work(args, tmp_path):
     args = [str(tmp_path) if a == "FOLDER" else a for a in args]
     start = time.perf_counter()
-    out = mjx_compose(*args)
+    out = in_process(*args)
     _refused(out, "")
     assert any(word in out.stderr for word in ("not a folder", "is a folder", "cannot write"))
     assert time.perf_counter() - start < 120  # refused up front, not after simulating
 
 
 def test_run_options_that_need_a_scenario_are_refused_without_one(tmp_path):
-    _refused(mjx_compose("run", "--controller", "balance", "--rrd", str(tmp_path / "x.rrd")),
+    _refused(in_process("run", "--controller", "balance", "--rrd", str(tmp_path / "x.rrd")),
              "--rrd needs --scenario")
     assert not (tmp_path / "x.rrd").exists()
 
@@ -163,10 +184,10 @@ def test_a_second_sample_into_the_same_folder_is_refused_while_the_first_runs(tm
 
     folder = tmp_path / "data"
     with FolderLock(folder):
-        out = mjx_compose("sample", "--model", "planar", "--controller", "balance", "--n", "8",
+        out = in_process("sample", "--model", "planar", "--controller", "balance", "--n", "8",
                           "--out", str(folder))
-    _refused(out, f"(pid {os.getpid()}) is writing this dataset")
-    assert sorted(p.name for p in folder.iterdir()) == [".lock"]
+    _refused(out, "another `sample` is writing this dataset")
+    assert list(folder.iterdir()) == []
     with FolderLock(folder):  # released when the first one ends
         pass
 

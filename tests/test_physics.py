@@ -5,6 +5,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import mjx_compose
 from controllers import make_controller
@@ -53,6 +54,7 @@ def _limp_rollout(model_name: str, joint: str, start_deg: float, steps: int = 15
     return np.rad2deg(angles)
 
 
+@pytest.mark.slow
 def test_joint_pushed_past_its_limit_is_pushed_back(planar):
     angles = _limp_rollout("planar", "elbow_l", -8.0)  # elbow range 0..120 deg
     assert angles[0] < -7.9
@@ -60,6 +62,7 @@ def test_joint_pushed_past_its_limit_is_pushed_back(planar):
     assert np.all(np.isfinite(angles))
 
 
+@pytest.mark.slow
 def test_same_controller_alone_and_inside_vmap_gives_identical_results(planar):
     # XLA compiles the batched program with other fusions, so the last float32 bits
     # may differ; the decisions (margins' signs, post, expected) must not.

@@ -21,6 +21,7 @@ def run(seed=0, **changes):
     return sampler.sample(model, ctrl, N, seed, dataclasses.replace(CONFIG, **changes))
 
 
+@pytest.mark.slow
 def test_same_seed_same_bits_and_another_seed_differs():
     a, b, c = run(seed=0), run(seed=0), run(seed=1)
     np.testing.assert_array_equal(a.x, b.x)

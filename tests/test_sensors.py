@@ -66,7 +66,7 @@ def within_margin(d):
     return [c for c in d.contact[:d.ncon] if c.dist < sensors.CONTACT_DISTANCE]
 
 
-@pytest.mark.parametrize("name", ["planar", "skeleton"])
+@pytest.mark.parametrize("name", ["planar", pytest.param("skeleton", marks=pytest.mark.slow)])
 def test_com_position_and_velocity_match_mujoco_c(name):
     model = mjx_compose.load_model(name)
     qpos, qvel, obs = jax_sensors(name)
@@ -133,6 +133,7 @@ def test_polygon_margin_is_signed_distance_to_the_convex_hull():
     assert np.isclose(margin([0.5, 0.5], np.zeros(4, bool)), sensors.NO_SUPPORT_MARGIN)
 
 
+@pytest.mark.slow
 def test_com_acceleration_is_zero_standing_and_gravity_in_free_fall(planar):
     ctrl = make_controller("planar", "balance")
     qpos, qvel = ctrl.nominal_state(planar)

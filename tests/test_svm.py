@@ -89,6 +89,7 @@ def test_single_state_decision_equals_the_batch_decision(kernel):
 EXPECTED_FAILURES = {"check_sample_weight_equivalence_on_dense_data"}
 
 
+@pytest.mark.slow
 def test_sklearn_estimator_checks():
     results = check_estimator(KernelSVM(), on_fail=None)
     status = {r["check_name"]: r["status"] for r in results}

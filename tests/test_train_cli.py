@@ -13,6 +13,8 @@ from controllers import make_controller
 from learning import precondition
 from mjx_compose import dataset, sampler
 
+pytestmark = pytest.mark.slow  # sampling and training in subprocesses
+
 N, CHUNK = 640, 128
 
 

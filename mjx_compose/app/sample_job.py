@@ -76,36 +76,32 @@ def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:
 
 
 class FolderLock:
-    """One `sample` at a time per dataset folder: a second one is refused at once, with
-    the first one's process id, instead of doing the same work beside it."""
+    """One `sample` at a time per dataset folder: a second one is refused at once instead
+    of doing the same work beside it. The lock is on the folder itself (`flock`), so it
+    leaves no file behind and ends with the process however it ends."""
 
     def __init__(self, folder: pathlib.Path):
-        self.path = folder / ".lock"
-        self.file = None
+        self.folder = folder
+        self.fd = None
 
     def __enter__(self):
         import fcntl
         import os
 
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.file = open(self.path, "a+")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.fd = os.open(self.folder, os.O_RDONLY)
         try:
-            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            self.file.seek(0)
-            holder = self.file.read().strip() or "another process"
-            self.file.close()
-            raise UserError(f"{self.path.parent}: another `sample` (pid {holder}) is writing "
-                            f"this dataset; wait for it to finish, then rerun to check it") \
-                from None
-        self.file.seek(0)
-        self.file.truncate()
-        self.file.write(str(os.getpid()))
-        self.file.flush()
+            os.close(self.fd)
+            raise UserError(f"{self.folder}: another `sample` is writing this dataset; wait "
+                            f"for it to finish, then rerun to check it") from None
         return self
 
     def __exit__(self, *exc):
-        self.file.close()  # closing releases the lock; the empty file stays
+        import os
+
+        os.close(self.fd)  # closing releases the lock
 
 
 def _read_outcomes(folder: pathlib.Path, meta: dict, shards: int) -> list[np.ndarray]:

@@ -1,0 +1,208 @@
+"""The results tables, generated from benchmarks/results/*.json so that no number in the
+README or docs/results.md is copied by hand.
+
+    python benchmarks/report.py            # rewrites docs/results.md and the README's block
+    python benchmarks/report.py --check    # exit 1 if either is out of date (a test runs it)
+
+The README's block sits between `<!-- results:begin -->` and `<!-- results:end -->`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+
+
+def _read(name: str) -> dict | None:
+    path = RESULTS / f"{name}.json"
+    if not path.exists():
+        return None
+    payload = json.loads(path.read_text())
+    return payload if payload.get("format", "").startswith("mjx-compose-benchmark/") \
+        else {"results": payload}
+
+
+def _machine(envelope: dict) -> str:
+    m = envelope.get("machine")
+    if not m:
+        return "machine not recorded"
+    return f"{m['cores']} cores, {m['cpu']}; commit {str(envelope.get('commit'))[:7]}, " \
+           f"{envelope.get('date', '')[:10]}"
+
+
+def _pct(value: float) -> str:
+    return f"{100 * value:.0f}"
+
+
+def supervisor_rows(name: str) -> tuple[list[str], dict | None]:
+    env = _read(name)
+    if env is None:
+        return [], None
+    r = env["results"]
+    rows = []
+    for label in ("manual", "learned"):
+        if label not in r:
+            continue
+        bands = r[label]["bands"]
+        seeds = next(iter(bands.values()))["seeds"]
+        counts = " / ".join(_pct(b["recovered_fraction"]) for b in bands.values())
+        rtf = " / ".join(f"{b['real_time_factor']:.1f}" for b in bands.values())
+        rows.append(f"| {label}{' (' + ', '.join(r[label]['learned']) + ')' if r[label]['learned'] else ''} "
+                    f"| {seeds[0]}-{seeds[1]} | {counts} | {rtf} "
+                    f"| {r[label]['supervisor_over_mujoco_c']:.3f} |")
+    return rows, env
+
+
+def sampler_rows() -> tuple[list[str], dict | None]:
+    env = _read("sampler")
+    if env is None:
+        return [], None
+    r = env["results"]
+    models = r.get("models", r.get("results", []))
+    rows = []
+    for m in models:
+        one, all_, c = m["mjx_1_device"], m["mjx_all_devices"], m["mujoco_c_rollout"]
+        rows.append(f"| {m['model']} | {one['steps_per_s'] / 1e3:.1f}k | {all_['steps_per_s'] / 1e3:.1f}k "
+                    f"({all_['devices']} devices) | {c['steps_per_s'] / 1e3:.1f}k ({c['threads']} threads) "
+                    f"| {m['ratio_mjx_all_over_c_steps']:.2f} | {all_['samples_per_s']:.0f} "
+                    f"| {c['label_agreement_with_mjx_all_devices']:.3f} |")
+    return rows, env
+
+
+def svm_rows() -> tuple[list[str], dict | None]:
+    env = _read("svm")
+    if env is None:
+        return [], None
+    rows = []
+    for row in env["results"]["rows"]:
+        svc = f"{row['svc_s']:.2f}" if "svc_s" in row else "-"
+        ratio = f"{row['ratio_jax_over_svc']:.2f}" if "ratio_jax_over_svc" in row else "-"
+        kernel = row["kernel"] + (" (Nystrom)" if row.get("jax_solver") == "nystrom" else "")
+        agree = f"{row['agreement']:.3f}" if "agreement" in row else "-"
+        svc_acc = f"{row['svc_accuracy']:.3f}" if "svc_accuracy" in row else "-"
+        rows.append(f"| {row['n']:,} | {kernel} | {row['jax_s']:.2f} | {svc} | {ratio} "
+                    f"| {row['jax_accuracy']:.3f} / {svc_acc} | {agree} | {row['jax_query_us']:.0f} |")
+    return rows, env
+
+
+SUPERVISOR_HEAD = ["| pre-conditions | push seeds | recovered % (small / medium / large) "
+                   "| real-time factor | supervisor / MuJoCo C |", "| --- | --- | --- | --- | --- |"]
+SAMPLER_HEAD = ["| model | MJX, 1 device | MJX, all devices | MuJoCo C | MJX / C (steps) "
+                "| labelled samples/s | labels agree with C |",
+                "| --- | --- | --- | --- | --- | --- | --- |"]
+SVM_HEAD = ["| n | kernel | JAX fit s | SVC fit s | JAX / SVC | accuracy JAX / SVC "
+            "| prediction agreement | JAX query us |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+
+
+def readme_block() -> str:
+    sup, sup_env = supervisor_rows("supervisor_2000")
+    samp, samp_env = sampler_rows()
+    svm, svm_env = svm_rows()
+    lines = [BEGIN, "", "Push recovery (planar robot, 100 random 0.2 s pushes per band: small "
+             "40-120 N, medium 120-250 N, large 250-450 N; recovered = balance active with its "
+             "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning looked at:",
+             "", *SUPERVISOR_HEAD, *sup, "",
+             "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
+             *SAMPLER_HEAD, *samp, "",
+             "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
+             "(largest size per kernel):", "", *SVM_HEAD,
+             *_largest_per_kernel(svm), "",
+             "Regenerate: `python benchmarks/supervisor.py --first-seed 2000 --out "
+             "benchmarks/results/supervisor_2000.json --preconditions runs/demo/preconditions`, "
+             "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
+             "`python benchmarks/report.py`. Every table, the machines and the commands: "
+             "[docs/results.md](docs/results.md).", "", END]
+    return "\n".join(lines)
+
+
+def _largest_per_kernel(rows: list[str]) -> list[str]:
+    kept: dict[str, str] = {}
+    for row in rows:
+        kept[row.split("|")[2].strip()] = row
+    return list(kept.values())
+
+
+def results_page() -> str:
+    out = ["# Results", "",
+           "Generated by `python benchmarks/report.py` from `benchmarks/results/*.json`; each "
+           "section names the command that produced its file and the machine it ran on. Read "
+           "speeds as ratios against the peer run in the same script on the same machine.", ""]
+    for name, title in (("supervisor", "Push recovery, the benchmark's pushes (seeds 0-99)"),
+                        ("supervisor_2000", "Push recovery, pushes no tuning looked at "
+                                            "(seeds 2000-2099)")):
+        rows, env = supervisor_rows(name)
+        if env is None:
+            continue
+        out += [f"## {title}", "", f"`{env.get('command', 'python benchmarks/supervisor.py')}`"
+                f" ({_machine(env)})", "", *SUPERVISOR_HEAD, *rows, ""]
+        for label in ("manual", "learned"):
+            r = env["results"].get(label)
+            if r:
+                out.append(f"- {label}: one tick {r['tick_us']} us, one bid {r['bid_us']} us; "
+                           f"MuJoCo C alone on the same run, real-time factor "
+                           f"{r['mujoco_c_real_time_factor']}")
+        out.append("")
+    rows, env = sampler_rows()
+    if env is not None:
+        out += ["## Sampler: MJX against MuJoCo C", "",
+                f"`{env.get('command', 'python benchmarks/sampler.py')}` ({_machine(env)})", "",
+                *SAMPLER_HEAD, *rows, ""]
+        models = env["results"].get("models", env["results"].get("results", []))
+        for m in models:
+            if "cold_start_s" in m:
+                out.append(f"- {m['model']}: start-up {m['cold_start_s']} s cold, "
+                           f"{m['warm_start_s']} s warm (both caches)")
+        out.append("")
+    rows, env = svm_rows()
+    if env is not None:
+        out += ["## JAX kernel SVM against scikit-learn's SVC", "",
+                f"`{env.get('command', 'python benchmarks/svm.py')}` ({_machine(env)}); "
+                f"scored on {env['results'].get('n_test', '?')} held-out samples", "",
+                *SVM_HEAD, *rows, ""]
+    env = _read("push_scan")
+    if env is not None:
+        out += ["## Balance: the largest 0.2 s push it recovers from", "",
+                f"`{env.get('command', 'python benchmarks/push_scan.py')}` ({_machine(env)})", "",
+                "| model | axis | backward / left N | forward / right N |", "| --- | --- | --- | --- |"]
+        for r in env["results"]["rows"]:
+            out.append(f"| {r['model']} | {'x' if r['axis'] == 0 else 'y'} "
+                       f"| {-r['max_negative_n']:.0f} | {r['max_positive_n']:.0f} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def render() -> dict[pathlib.Path, str]:
+    readme = (ROOT / "README.md").read_text()
+    if BEGIN not in readme or END not in readme:
+        raise SystemExit(f"README.md has no {BEGIN} ... {END} block")
+    head, rest = readme.split(BEGIN, 1)
+    tail = rest.split(END, 1)[1]
+    return {ROOT / "README.md": head + readme_block() + tail,
+            ROOT / "docs" / "results.md": results_page()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="only check, write nothing")
+    args = parser.parse_args()
+    stale = [path for path, text in render().items()
+             if not path.exists() or path.read_text() != text]
+    if args.check:
+        for path in stale:
+            print(f"{path.relative_to(ROOT)} is out of date: run python benchmarks/report.py")
+        return 1 if stale else 0
+    for path, text in render().items():
+        path.write_text(text)
+        print(f"wrote {path.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
