@@ -12,6 +12,8 @@ import pathlib
 from mjx_compose.errors import UserError
 
 MAX_SEED = 2**32 - 1  # seeds become a uint32 PRNG key
+MAX_SAMPLES = 2**31 - 1  # the sampler indexes samples with int32
+MAX_CHUNK = 65536  # a chunk's starts, features and outcomes are held in memory at once
 
 
 def _number(text: str, kind=float):
@@ -38,6 +40,20 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a whole number of at least 1, got {text}")
     return value
+
+
+def _at_most(limit: int, what: str):
+    """A positive whole number of at most `limit`; `what` says why the limit."""
+    def check(text: str) -> int:
+        value = positive_int(text)
+        if value > limit:
+            raise argparse.ArgumentTypeError(f"at most {limit} {what}, got {text}")
+        return value
+    return check
+
+
+sample_count = _at_most(MAX_SAMPLES, "samples (the sampler indexes them with 32-bit integers)")
+chunk_size = _at_most(MAX_CHUNK, "samples a chunk (each chunk is held in memory while it runs)")
 
 
 def finite(text: str) -> float:

@@ -96,16 +96,16 @@ def _start_distributed(args) -> None:
 
 def cmd_sample(args) -> int:
     checks.output_folder(args.out, "--out")
-    if args.coordinator:  # before anything creates a JAX array (some modules do on import)
-        _start_distributed(args)
-    from mjx_compose.app import sample_job
-    from mjx_compose.sampler import SamplerConfig
-
     if args.min_force > args.max_force:
         raise UserError(f"--min-force {args.min_force:g} exceeds --max-force {args.max_force:g}")
     if args.coordinator and (args.num_processes is None or args.process_id is None
                              or not 0 <= args.process_id < args.num_processes):
         raise UserError("--coordinator needs --num-processes N and --process-id from 0 to N-1")
+    if args.coordinator:  # before anything creates a JAX array (some modules do on import)
+        _start_distributed(args)
+    from mjx_compose.app import sample_job
+    from mjx_compose.sampler import SamplerConfig
+
     config = SamplerConfig(perturb_seconds=args.perturb_seconds, min_force=args.min_force,
                            max_force=args.max_force,
                            max_target_offset=args.max_offset, time_limit=args.time_limit,
@@ -318,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
             f"resumable. Controllers: {names['controllers']}.")
     p.add_argument("--model", required=True, help=f"the figure ({names['models']})")
     p.add_argument("--controller", required=True, help="the controller to label")
-    p.add_argument("--n", type=checks.positive_int, required=True, help="number of samples")
+    p.add_argument("--n", type=checks.sample_count, required=True, help="number of samples")
     p.add_argument("--seed", type=checks.seed, default=0,
                    help="sample i draws its randomness from (seed, i)")
     p.add_argument("--out", required=True, help="dataset folder")
@@ -334,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="s of controller rollout before a sample counts as failed")
     p.add_argument("--settle-seconds", type=checks.positive, default=d.settle_seconds,
                    help="s the post-conditions must hold for a success")
-    p.add_argument("--chunk-size", type=checks.positive_int, default=d.chunk_size,
+    p.add_argument("--chunk-size", type=checks.chunk_size, default=d.chunk_size,
                    help="samples per compiled call and per shard file")
     p.add_argument("--chunk-timeout", type=checks.positive, default=DEFAULT_CHUNK_TIMEOUT,
                    help="s; a chunk running longer ends the run with exit 3")
@@ -388,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
             "then push-recovery with learned pre-conditions, saved for Rerun")
     p.add_argument("--out", default="runs/demo", help="folder for datasets, "
                    "pre-conditions and recordings")
-    p.add_argument("--n", type=checks.positive_int, default=1024,
+    p.add_argument("--n", type=checks.sample_count, default=1024,
                    help="samples per controller (at least 128)")
     p.add_argument("--seed", type=checks.seed, default=0, help="sampler seed")
     p.add_argument("--push-seed", type=checks.seed, default=DEMO_PUSH_SEED,

@@ -1,4 +1,4 @@
-"""The supervisor's settings (docs/design.md, "Bidding")."""
+"""The supervisor's settings (docs/design.md, "Supervisor")."""
 
 from __future__ import annotations
 
