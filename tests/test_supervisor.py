@@ -180,6 +180,43 @@ def test_the_learned_bank_gives_each_machines_own_margin_and_training_region(pla
     assert inside[:32, 0].all() and not inside[32:, 0].any()
 
 
+class _UprightRule:
+    """A new kind of learned pre-condition, outside `learning/`: margin up_z - level,
+    answering everywhere. It reaches the supervisor through `margin_bank` alone."""
+
+    def __init__(self, controller: str, index: int, level: float):
+        self.controller, self.index, self.level = controller, index, level
+
+    @classmethod
+    def margin_bank(cls, learned, domain_limit):
+        class Bank:
+            count = len(learned)
+
+            def values(self, x):
+                return jnp.stack([x[r.index] - r.level for r in learned])
+
+            def inside(self, x):
+                return jnp.ones(len(learned), bool)
+        return Bank()
+
+
+def test_a_new_kind_of_learned_precondition_needs_no_supervisor_change(planar):
+    """Mixed with an SVM, each kind answers for its own controller, in slot order."""
+    up_z = feature_names(planar).index("up_z")
+    controllers = [make_controller(planar, "default"), UprightFake(planar, "svm", 4.0),
+                   UprightFake(planar, "rule", 5.0)]
+    svm = _linear_machine(planar, "svm", "up_z", 0.5)
+    never = _UprightRule("rule", up_z, 2.0)  # up_z never exceeds 1: says no
+    chain, record = run(planar, controllers, preconditions={"rule": never, "svm": svm})
+    assert chain == ["svm"]
+    margins = record.arrays()["margin"]
+    up = record.arrays()["manual_margin"][:, 1] + 0.5  # UprightFake's margin is up_z - 0.5
+    np.testing.assert_allclose(margins[:, 2], up - 2.0, atol=1e-5)
+    np.testing.assert_allclose(margins[:, 1], up - 0.5, atol=1e-4)
+    chain, _ = run(planar, controllers, preconditions={"rule": _UprightRule("rule", up_z, 0.5)})
+    assert chain == ["rule"]  # now it says yes, and its priority wins
+
+
 @pytest.fixture(scope="module")
 def repertoire(planar):
     return Supervisor(planar, [make_controller(planar, n) for n in REGISTRY["planar"]])
