@@ -45,10 +45,7 @@ def controller_code(controller) -> dict:
 
 def _prepare_folder(folder: pathlib.Path, meta: dict, overwrite: bool) -> int:
     """Returns how many shards are already done. Never deletes anything but our own
-    files, and only with `overwrite`."""
-    if folder.exists() and not folder.is_dir():
-        raise UserError(f"{folder}: exists and is not a folder")
-    folder.mkdir(parents=True, exist_ok=True)
+    files, and only with `overwrite`. The folder exists (`FolderLock` made it)."""
     ours = list(folder.glob("shard-*.npz")) + list(folder.glob(".shard-*.tmp-*"))
     meta_file = folder / "meta.json"
     if overwrite:
