@@ -62,6 +62,16 @@ def make_classifier(backend: str, kernel: str, C: float, gamma, class_weight, so
 
 
 def _load(path):
+    """One dataset, or several of one model and controller (a list of paths) joined."""
+    if isinstance(path, (list, tuple)):
+        parts = [_load(p) for p in path]
+        meta = parts[0][2]
+        for p, (_, _, other) in zip(path, parts):
+            if (other["model_sha256"], other["controller"], other["feature_names"]) != \
+                    (meta["model_sha256"], meta["controller"], meta["feature_names"]):
+                raise UserError(f"{p}: another model, controller or feature set than {path[0]}")
+        return (np.concatenate([x for x, _, _ in parts]),
+                np.concatenate([y for _, y, _ in parts]), meta)
     x, y, meta = dataset.load(path)
     if not np.all(np.isfinite(x)):
         raise UserError(f"{path}: features contain NaN or infinite values")
@@ -82,7 +92,9 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
     at_threshold = metrics.report(val_scores, y_val, threshold)
     info = {"backend": backend, "train_seconds": round(seconds, 3), "n_train": int(len(x_fit)),
             "n_validation": int(len(x_val)), "target_precision": target_precision,
-            "min_recall": min_recall, "validation": at_threshold, "dataset": str(data),
+            "min_recall": min_recall, "validation": at_threshold,
+            "dataset": [str(d) for d in data] if isinstance(data, (list, tuple)) else str(data),
+            "n_samples": int(len(y)), "base_rate": round(float(np.mean(y > 0)), 4),
             "C": C, "gamma": str(gamma)}
     pre = as_precondition(clf, meta, mean, scale, threshold, info)
     pre.save(out)

@@ -33,6 +33,10 @@ class Controller:
     # True for a controller whose job goes on once its post-conditions hold (balance):
     # after a success it stays eligible in the new bid; others hand the figure over.
     sustains: bool = False
+    # How long its post-conditions must hold for a sampled start to count as a success;
+    # None: the sampler's `settle_seconds`. A controller whose post-condition is a state it
+    # passes through on the way to the next controller (kneel-to-crouch's squat) says so.
+    settle_seconds: float | None = None
 
     def __init__(self, model: Model, config=None):
         self.model = model

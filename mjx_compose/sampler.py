@@ -1,12 +1,15 @@
 """Batched pre-condition sampler (docs/paper.md, section IV).
 
-For each sample: start at the controller's nominal state; for `perturb_seconds` push the
-pelvis COM with a force of random magnitude (uniform in [0, max_force] N) and random
+For each sample: start at the controller's nominal state (or, given a start set
+(`mjx_compose.starts`), at its state `i % k`); for `perturb_seconds` push the pelvis COM
+with a force of random magnitude (uniform in [min_force, max_force] N) and random
 direction (uniform on the sphere; on the circle of the sagittal x-z plane for the planar
-robot) while the PD servos track the controller's nominal targets plus uniform random
-offsets (+-`max_target_offset` rad); then run the controller from the resulting state
+robot) while the PD servos track the targets the controller commands at the start state
+(at the nominal state: its nominal targets) plus uniform random offsets
+(+-`max_target_offset` rad); then run the controller from the resulting state
 until its post-conditions have held for `settle_seconds` (success, +1), its expected
-performance fails (failure, -1) or `time_limit` seconds pass (failure, -1). A state with
+performance fails (failure, -1) or `time_limit` seconds pass (failure, -1); a controller
+may declare its own settle time (`Controller.settle_seconds`). A state with
 NaN, infinities or exploding velocities is `diverged` and gets no label.
 
 Sample i's randomness is `fold_in(PRNGKey(seed), i)`: a sample does not depend on the
@@ -37,6 +40,7 @@ from mjx_compose.errors import UserError
 from mjx_compose.features import feature_names, features  # noqa: F401 (re-exported)
 from mjx_compose.model import Model
 from mjx_compose.rollout import initial_memory
+from mjx_compose.starts import START_CAPACITY, StartSet, check as check_starts
 
 RUNNING, SUCCESS, FAILURE, DIVERGED = 0, 1, 2, 3
 
@@ -101,13 +105,15 @@ class Params(NamedTuple):
     perturb_steps: jax.Array
     max_steps: jax.Array
     settle_steps: jax.Array
+    start_count: jax.Array  # states in the start set (the rest of its rows is padding)
 
     @staticmethod
-    def of(config: SamplerConfig, seed: int, dt: float) -> "Params":
+    def of(config: SamplerConfig, seed: int, dt: float, start_count: int = 1) -> "Params":
         steps = lambda seconds: np.int32(round(seconds / dt))  # noqa: E731
         return Params(np.uint32(seed), np.float32(config.min_force), np.float32(config.max_force),
                       np.float32(config.max_target_offset), steps(config.perturb_seconds),
-                      steps(config.time_limit), np.maximum(steps(config.settle_seconds), 1))
+                      steps(config.time_limit), np.maximum(steps(config.settle_seconds), 1),
+                      np.int32(start_count))
 
 
 def random_perturbation(model: Model, params: Params, key):
@@ -134,6 +140,15 @@ class _Lanes(NamedTuple):
     settled: jax.Array  # consecutive steps with the post-conditions holding
     force: jax.Array
     offset: jax.Array
+    command: object  # the controller's command at the lane's start state (perturbation targets)
+
+
+class _Starts(NamedTuple):
+    """Per start state, what a lane resets to: MJX data, fresh memory, first command."""
+
+    data: object
+    memory: object
+    command: object
 
 
 class _Results(NamedTuple):
@@ -147,33 +162,29 @@ class Sampler:
     """Compiled sampler for one (model, controller, chunk size); reuse it across chunks.
 
     Each device keeps `lanes_per_device` figures in flight; when a lane's sample ends,
-    the lane resets to the nominal state and takes the device's next sample, so the
+    the lane resets to its next start state and takes the device's next sample, so the
     batch stays full however early individual rollouts end.
     """
 
     def __init__(self, model: Model, controller: Controller, chunk_size: int,
                  lanes_per_device: int = 64, devices=None):
-        nominal = controller.nominal_state(model)
-        if nominal is None:
-            raise UserError(f"controller {controller.name!r} has no nominal state to sample from")
         self.model, self.controller = model, controller
         self.devices = list(devices or jax.devices())
         self.mesh = Mesh(np.array(self.devices), ("batch",))
         self.batch_size = -(-chunk_size // len(self.devices)) * len(self.devices)
         self.lanes = min(lanes_per_device, self.batch_size // len(self.devices))
-        self.nominal = tuple(np.asarray(a, np.float32) for a in nominal)
         self._jitted = self._compile()
         self._compiled = None
 
     # -- the per-device program -------------------------------------------------
-    def _nominal(self):
-        data = physics.make_data(self.model, *self.nominal)
+    def _start(self, qpos, qvel) -> _Starts:
+        data = physics.make_data(self.model, qpos, qvel)
         obs = sensing.read(self.model, data)
         memory = initial_memory(self.controller, data)
         command, _ = self.controller.act(obs, physics.state_of(data), memory, 0.0)
-        return data, memory, command
+        return _Starts(data, memory, command)
 
-    def _lane_step(self, params: Params, nominal_command, lane: _Lanes):
+    def _lane_step(self, params: Params, lane: _Lanes):
         """One control step of one lane. Returns the lane, its outcome (RUNNING until the
         sample ends), its control steps, and the features of the state it started from
         (meaningful where `at_start`: the perturbation has just ended)."""
@@ -187,7 +198,7 @@ class Sampler:
         state = physics.state_of(data)
         t_active = (lane.step - params.perturb_steps) * model.dt
         command, new_memory = ctrl.act(obs, state, memory, t_active)
-        push_command = nominal_command._replace(target=nominal_command.target + lane.offset)
+        push_command = lane.command._replace(target=lane.command.target + lane.offset)
         command = select_tree(perturbing, push_command, command)
         force = jnp.where(perturbing, lane.force, 0.0)
         new_data = physics.control_step(model, data, command, force)
@@ -205,39 +216,37 @@ class Sampler:
                              step=lane.step + 1, settled=settled)
         return lane, outcome, jnp.maximum(control_steps, 0), features(model, data, obs), at_start
 
-    def _refill(self, params: Params, nominal, lane: _Lanes, done, next_slot, index):
-        """Lanes whose sample ended take the next samples, reset to the nominal state."""
-        nominal_data, nominal_memory = nominal
+    def _refill(self, params: Params, starts: _Starts, lane: _Lanes, done, next_slot, index):
+        """Lanes whose sample ended take the next samples, reset to their start states."""
         rank = jnp.cumsum(done) - 1
         samples = jnp.sum(index >= 0)  # padding (index -1) sits at the end and is skipped
         new_slot = jnp.where(next_slot + rank < samples, next_slot + rank, -1)
         slot = jnp.where(done, new_slot, lane.slot)
-        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(params.seed), i))(
-            index[jnp.maximum(new_slot, 0)])
+        sample = index[jnp.maximum(new_slot, 0)]
+        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(params.seed), i))(sample)
         force, offset = jax.vmap(lambda k: random_perturbation(self.model, params, k))(keys)
+        start = jax.tree.map(lambda a: a[jnp.maximum(sample, 0) % params.start_count], starts)
         reset = lambda fresh, old: jax.tree.map(  # noqa: E731
             lambda f, o: jnp.where(done.reshape((-1,) + (1,) * (o.ndim - 1)), f, o), fresh, old)
-        lanes = len(done)
-        return _Lanes(reset(tile(nominal_data, lanes), lane.data),
-                      reset(tile(nominal_memory, lanes), lane.memory), slot,
+        return _Lanes(reset(start.data, lane.data), reset(start.memory, lane.memory), slot,
                       jnp.where(done, 0, lane.step), jnp.where(done, 0, lane.settled),
-                      reset(force, lane.force), reset(offset, lane.offset)), \
-            next_slot + jnp.sum(done)
+                      reset(force, lane.force), reset(offset, lane.offset),
+                      reset(start.command, lane.command)), next_slot + jnp.sum(done)
 
-    def _local_batch(self, index, params: Params):
+    def _local_batch(self, index, start_qpos, start_qvel, params: Params):
         n, lanes, d = index.shape[0], self.lanes, len(feature_names(self.model))
-        nominal_data, nominal_memory, nominal_command = self._nominal()
+        starts = jax.vmap(self._start)(start_qpos, start_qvel)
+        first = jax.tree.map(lambda a: jnp.broadcast_to(a[0], (lanes,) + a.shape[1:]), starts)
         results = _Results(jnp.zeros((n, d), jnp.float32), jnp.full((n,), RUNNING, jnp.int32),
                            jnp.zeros((n,), jnp.int32), jnp.zeros((n, 3), jnp.float32))
         idle = _Lanes(
-            tile(nominal_data, lanes), tile(nominal_memory, lanes),
+            first.data, first.memory,
             jnp.full((lanes,), -1, jnp.int32), jnp.zeros((lanes,), jnp.int32),
             jnp.zeros((lanes,), jnp.int32), jnp.zeros((lanes, 3), jnp.float32),
-            jnp.zeros((lanes, self.model.nu), jnp.float32))
-        nominal = (nominal_data, nominal_memory)
-        lane, next_slot = self._refill(params, nominal, idle, jnp.ones((lanes,), bool),
+            jnp.zeros((lanes, self.model.nu), jnp.float32), first.command)
+        lane, next_slot = self._refill(params, starts, idle, jnp.ones((lanes,), bool),
                                        jnp.int32(0), index)
-        step = jax.vmap(functools.partial(self._lane_step, params, nominal_command))
+        step = jax.vmap(functools.partial(self._lane_step, params))
 
         def body(carry):
             lane, next_slot, results = carry
@@ -250,7 +259,7 @@ class Sampler:
                                write(done, results.outcome, outcome),
                                write(done, results.steps, steps),
                                write(done, results.force, lane.force))
-            new_lane, next_slot = self._refill(params, nominal, new_lane, done, next_slot, index)
+            new_lane, next_slot = self._refill(params, starts, new_lane, done, next_slot, index)
             return new_lane, next_slot, results
 
         _, _, results = jax.lax.while_loop(lambda c: jnp.any(c[0].slot >= 0), body,
@@ -261,9 +270,12 @@ class Sampler:
         spec = PartitionSpec("batch")
         # check_vma=False: MJX's solver mixes per-device and replicated values in lax.cond.
         replicated = Params(*([PartitionSpec()] * len(Params._fields)))
-        mapped = jax.shard_map(self._local_batch, mesh=self.mesh, in_specs=(spec, replicated),
+        whole = PartitionSpec()
+        mapped = jax.shard_map(self._local_batch, mesh=self.mesh,
+                               in_specs=(spec, whole, whole, replicated),
                                out_specs=(spec, spec, spec, spec), check_vma=False)
-        return jax.jit(lambda index, *params: mapped(index, Params(*params)))
+        return jax.jit(lambda index, qpos, qvel, *params: mapped(index, qpos, qvel,
+                                                                Params(*params)))
 
     def prepare(self):
         """The compiled program: traced, or loaded from the program cache on a warm start."""
@@ -271,7 +283,10 @@ class Sampler:
             batch = NamedSharding(self.mesh, PartitionSpec("batch"))
             replicated = NamedSharding(self.mesh, PartitionSpec())
             params = Params.of(default_config(), 0, self.model.dt)
+            mj = self.model.mj_model
             specs = [jax.ShapeDtypeStruct((self.batch_size,), np.int32, sharding=batch)]
+            specs += [jax.ShapeDtypeStruct((START_CAPACITY, width), np.float32,
+                                           sharding=replicated) for width in (mj.nq, mj.nv)]
             specs += [jax.ShapeDtypeStruct((), p.dtype, sharding=replicated) for p in params]
             self._compiled = program_cache.load_or_export(self._jitted, specs, self._program_key())
         return self._compiled
@@ -280,12 +295,17 @@ class Sampler:
         return program_cache.program_key(
             "sampler", self.devices, model=self.model.xml_sha256,
             controller=(type(self.controller).__name__, repr(self.controller.config)),
-            batch_size=self.batch_size, lanes=self.lanes)
+            batch_size=self.batch_size, lanes=self.lanes, start_capacity=START_CAPACITY)
 
-    def run(self, indices: np.ndarray, config: SamplerConfig, seed: int) -> Batch:
-        """Samples the given global indices (at most one chunk). The chunk is padded with
-        index -1, which no lane takes, so one compiled program serves every call."""
+    def run(self, indices: np.ndarray, config: SamplerConfig, seed: int,
+            starts: StartSet | None = None) -> Batch:
+        """Samples the given global indices (at most one chunk) from `starts` (default: the
+        controller's nominal state). The chunk is padded with index -1, which no lane
+        takes, and the start set with copies of its first state, so one compiled program
+        serves every call."""
         config.validate()
+        starts = check_starts(StartSet.nominal(self.model, self.controller) if starts is None
+                              else starts, self.model)
         indices = np.asarray(indices, np.int64)
         if len(indices) > self.batch_size:
             raise ValueError(f"{len(indices)} indices exceed the chunk size {self.batch_size}")
@@ -299,11 +319,22 @@ class Sampler:
         sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
         global_index = jax.make_array_from_callback(padded.shape, sharding,
                                                     lambda idx: padded[idx])
-        params = Params.of(config, seed, self.model.dt)
-        x, outcome, steps, force = self.prepare()(global_index, *params)
+        params = Params.of(effective_config(self.controller, config), seed, self.model.dt,
+                           starts.count)
+        pad = lambda a: np.concatenate(  # noqa: E731
+            [a, np.repeat(a[:1], START_CAPACITY - len(a), axis=0)])
+        x, outcome, steps, force = self.prepare()(global_index, pad(starts.qpos),
+                                                  pad(starts.qvel), *params)
         x, outcome, steps, force = (_gather(a)[positions] for a in (x, outcome, steps, force))
         return Batch(indices, x.astype(np.float32), outcome.astype(np.int8),
                      steps.astype(np.int32), force.astype(np.float32))
+
+
+def effective_config(controller: Controller, config: SamplerConfig) -> SamplerConfig:
+    """`config` with the controller's own `settle_seconds`, where it declares one."""
+    if controller.settle_seconds is None:
+        return config
+    return dataclasses.replace(config, settle_seconds=controller.settle_seconds)
 
 
 def select_tree(pred, on_true, on_false):
@@ -330,13 +361,14 @@ def sampler_for(model: Model, controller: Controller, chunk_size: int) -> Sample
 
 
 def sample(model: Model, controller: Controller, n: int, seed: int,
-           config: SamplerConfig | None = None) -> Batch:
-    """Samples `n` labelled starts in memory (the CLI's `sample` writes them to disk)."""
+           config: SamplerConfig | None = None, starts: StartSet | None = None) -> Batch:
+    """Samples `n` labelled starts in memory (the CLI's `sample` writes them to disk),
+    from `starts` (default: the controller's nominal state)."""
     if n < 1:
         raise UserError(f"n must be at least 1, got {n}")
     config = config or default_config()
     config.validate()
     sampler = sampler_for(model, controller, config.chunk_size)
-    parts = [sampler.run(np.arange(s, min(s + config.chunk_size, n)), config, seed)
+    parts = [sampler.run(np.arange(s, min(s + config.chunk_size, n)), config, seed, starts)
              for s in range(0, n, config.chunk_size)]
     return Batch(*(np.concatenate(f) for f in zip(*parts)))

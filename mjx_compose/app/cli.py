@@ -41,7 +41,8 @@ def cmd_run(args) -> int:
         return _run_scenario(args)
     given = [flag for flag, value in (("--rrd", args.rrd), ("--command", args.command),
                                       ("--push-band", args.push_band))
-             if value is not None] + (["--preconditions"] if args.preconditions != "manual" else [])
+             if value is not None] + (["--preconditions"] if args.preconditions != "manual" else []
+                                      ) + (["--learned-only"] if args.learned_only else [])
     if given:
         raise UserError(f"{', '.join(given)} {'needs' if len(given) == 1 else 'need'} "
                         f"--scenario (a supervisor run); one "
@@ -70,11 +71,14 @@ def _run_scenario(args) -> int:
     commands = [parse_command(c) for c in args.command or []]
     if args.rrd is not None:
         checks.output_file(args.rrd, "--rrd")
+    if args.learned_only and args.preconditions == "manual":
+        raise UserError("--learned-only needs --preconditions FOLDER (`mjx-compose learn` "
+                        "writes one)")
     result, _ = scenarios.run_scenario(
         args.model, args.scenario, args.seed, 10.0 if args.seconds is None else args.seconds,
         commands, args.preconditions, args.push_force, args.push_direction, args.push_band,
         args.rrd, progress=not args.json, push_start=args.push_start,
-        push_duration=args.push_duration)
+        push_duration=args.push_duration, learned_only=args.learned_only)
     _emit(args, result, scenarios.describe(result))
     return 0
 
@@ -110,9 +114,15 @@ def cmd_sample(args) -> int:
                            max_force=args.max_force,
                            max_target_offset=args.max_offset, time_limit=args.time_limit,
                            settle_seconds=args.settle_seconds, chunk_size=args.chunk_size)
+    starts = None
+    if args.starts is not None:
+        from mjx_compose.model import load_model
+        from mjx_compose.starts import load
+
+        starts = load(args.starts, load_model(args.model))
     s = sample_job.run(args.model, args.controller, args.n, args.seed, args.out, config,
                        overwrite=args.overwrite, progress=not args.no_progress,
-                       chunk_timeout=args.chunk_timeout)
+                       chunk_timeout=args.chunk_timeout, starts=starts)
     if "process" in s:
         text = f"process {s['process']}: done in {s['wall_s']:.1f} s (process 0 wrote {s['out']})"
     elif s["already_complete"]:
@@ -196,6 +206,44 @@ def cmd_compare(args) -> int:
     from mjx_compose.app.demo import comparison_table
 
     _emit(args, r, comparison_table(r))
+    return 0
+
+
+def cmd_learn(args) -> int:
+    from mjx_compose.app import learn_job
+
+    checks.output_folder(args.out, "--out")
+    controllers = learn_job.learnable(args.model) if args.controllers is None else tuple(
+        c.strip() for c in args.controllers.split(",") if c.strip())
+    settings = learn_job.LearnSettings(
+        model=args.model, controllers=tuple(controllers), rounds=args.rounds, runs=args.runs,
+        first_seed=args.first_seed, n=args.n, seed=args.seed, kernel=args.kernel, C=args.C,
+        target_precision=args.target_precision)
+    quiet = lambda *_: None  # noqa: E731
+    report = learn_job.run(settings, args.out, overwrite=args.overwrite,
+                           progress=not (args.json or args.no_progress),
+                           say=quiet if args.json else print)
+    _emit(args, report, f"{learn_job.report_table(report)}\nlearned pre-conditions: "
+          f"{report['preconditions']} ({report['wall_s']:.0f} s; report in "
+          f"{args.out}/report.md)")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from mjx_compose.app import evaluate_job
+
+    if args.json_out is not None:
+        checks.output_file(args.json_out, "--json-out")
+    checks.input_folder(args.preconditions, "--preconditions")
+    quiet = lambda *_: None  # noqa: E731
+    result = evaluate_job.run(args.preconditions, args.runs, args.first_seed, args.chain,
+                              args.mujoco_check, progress=not args.json,
+                              say=quiet if args.json else print)
+    if args.json_out is not None:
+        import pathlib
+
+        pathlib.Path(args.json_out).write_text(json.dumps(result, indent=2) + "\n")
+    _emit(args, result, evaluate_job.table(result))
     return 0
 
 
@@ -297,6 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preconditions", default="manual",
                    help="'manual', or a folder of learned pre-conditions (one per sub-folder, "
                    "as `mjx-compose train` writes them)")
+    p.add_argument("--learned-only", action="store_true",
+                   help="with --preconditions: every controller but default bids on its "
+                   "learned margin alone; outside its training data it is not eligible (no "
+                   "manual pre-condition is consulted)")
     p.add_argument("--rrd", help="save a Rerun recording of the run to this file")
     p.add_argument("--push-band", help=f"push-recovery: draw the push from one band "
                    f"({names['bands']}; default: all)")
@@ -322,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=checks.seed, default=0,
                    help="sample i draws its randomness from (seed, i)")
     p.add_argument("--out", required=True, help="dataset folder")
+    p.add_argument("--starts", help="a start set (.npz, as `mjx-compose learn` harvests them) "
+                   "to perturb from instead of the nominal state; sample i starts from its "
+                   "state i mod k")
     p.add_argument("--min-force", type=checks.non_negative, default=d.min_force,
                    help="N, push lower bound")
     p.add_argument("--max-force", type=checks.non_negative, default=d.max_force,
@@ -333,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=checks.positive, default=d.time_limit,
                    help="s of controller rollout before a sample counts as failed")
     p.add_argument("--settle-seconds", type=checks.positive, default=d.settle_seconds,
-                   help="s the post-conditions must hold for a success")
+                   help="s the post-conditions must hold for a success (a controller may "
+                   "declare its own: kneel-to-crouch 0.05)")
     p.add_argument("--chunk-size", type=checks.chunk_size, default=d.chunk_size,
                    help="samples per compiled call and per shard file")
     p.add_argument("--chunk-timeout", type=checks.positive, default=DEFAULT_CHUNK_TIMEOUT,
@@ -373,6 +429,60 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seed", type=checks.seed, default=0, help="seed of the data split")
         p.add_argument("--json", action="store_true", help=json_help)
         p.set_defaults(func=cmd_train if name == "train" else cmd_compare)
+
+    from mjx_compose.app.learn_job import LearnSettings
+
+    ls = LearnSettings("planar", ())
+    p = add("learn", help="a learned pre-condition for every controller, sampled where the "
+            "supervisor hands over",
+            description="Each round harvests the states in which a supervisor hands the "
+            "figure to each controller (push-recovery runs; round 1 on manual pre-conditions, "
+            "later rounds on the previous round's learned ones alone), samples every "
+            "controller from them and its nominal state, and trains the JAX SVM on all rounds' "
+            "samples. Writes OUT/preconditions/<controller>/ and OUT/report.md; resumable.")
+    p.add_argument("--model", required=True, help=f"the figure ({names['models']})")
+    p.add_argument("--out", required=True, help="folder for start sets, datasets, "
+                   "pre-conditions and the report")
+    p.add_argument("--controllers", help="comma-separated (default: every controller but "
+                   "default)")
+    p.add_argument("--rounds", type=checks.positive_int, default=ls.rounds,
+                   help="harvest-sample-train rounds")
+    p.add_argument("--runs", type=checks.positive_int, default=ls.runs,
+                   help="push-recovery runs harvested per round")
+    p.add_argument("--first-seed", type=checks.seed, default=ls.first_seed,
+                   help="round R harvests seeds first-seed + (R-1) * runs onwards")
+    p.add_argument("--n", type=checks.sample_count, default=ls.n,
+                   help="samples per controller per round")
+    p.add_argument("--seed", type=checks.seed, default=ls.seed,
+                   help="sampler seed (round R uses seed + R - 1) and split seed")
+    p.add_argument("--kernel", default=ls.kernel, help=f"one of {names['kernels']}")
+    p.add_argument("--C", type=checks.positive, default=ls.C, help="SVM regularization")
+    p.add_argument("--target-precision", type=checks.fraction, default=ls.target_precision,
+                   help="each threshold reaches this precision on held-out samples")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start over in --out (replaces only what learn wrote there)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help=json_help)
+    p.set_defaults(func=cmd_learn)
+
+    p = add("evaluate", help="judge pre-conditions on the states the supervisor hands over in",
+            description="Runs push recovery for --runs seeds, captures the state at every "
+            "hand-over and 50/100/200 ms either side, labels each by running that controller "
+            "alone from it (the sampler's rule), and prints each controller's manual and "
+            "learned precision and recall there. Keep these seeds apart from those `learn` "
+            "harvested.")
+    p.add_argument("--preconditions", required=True,
+                   help="folder of learned pre-conditions (OUT/preconditions of `learn`)")
+    p.add_argument("--runs", type=checks.positive_int, default=300, help="push-recovery runs")
+    p.add_argument("--first-seed", type=checks.seed, default=5000, help="first run's seed")
+    p.add_argument("--chain", default="manual",
+                   help="whose hand-overs: 'manual' (a supervisor on manual pre-conditions) or "
+                   "'learned-only' (on these learned ones alone)")
+    p.add_argument("--mujoco-check", type=checks.non_negative_int, default=100,
+                   help="states per controller labelled again on MuJoCo C, for the agreement")
+    p.add_argument("--json-out", help="also write the result as JSON to this file")
+    p.add_argument("--json", action="store_true", help=json_help)
+    p.set_defaults(func=cmd_evaluate)
 
     p = add("view", help="a dataset's starts in two features (and a learned "
             "pre-condition's margin over them) as a Rerun recording")
@@ -427,6 +537,9 @@ def _interrupted(argv) -> str:
         return "interrupted; finished shards are kept: rerun the same command to resume"
     if command == ["demo"]:
         return "interrupted; finished datasets are kept: rerun the demo to resume"
+    if command == ["learn"]:
+        return "interrupted; finished rounds, datasets and shards are kept: rerun the same " \
+            "command to resume"
     return "interrupted"
 
 

@@ -14,6 +14,7 @@ from mjx_compose import dataset, program_cache
 from mjx_compose.errors import UserError
 from mjx_compose.model import load_model
 from mjx_compose.sampler import DIVERGED, SUCCESS, SamplerConfig, feature_names, sampler_for
+from mjx_compose.starts import StartSet, check as check_starts, load as load_starts
 
 DEFAULT_CHUNK_TIMEOUT = 1800.0  # s; docs/design.md records XLA runs that hung forever
 
@@ -28,7 +29,7 @@ class ChunkTimeout(RuntimeError):
 
 def _identity(meta: dict) -> dict:
     keys = ("format", "model", "model_sha256", "controller", "controller_code", "seed", "n",
-            "config", "chunk_size", "feature_names")
+            "config", "chunk_size", "feature_names", "starts")
     return {k: meta.get(k) for k in keys}
 
 
@@ -115,7 +116,9 @@ def _counts(outcomes: list[np.ndarray]) -> dict:
 
 def run(model_name: str, controller_name: str, n: int, seed: int, out,
         config: SamplerConfig, overwrite: bool = False, progress: bool = True,
-        chunk_timeout: float = DEFAULT_CHUNK_TIMEOUT) -> dict:
+        chunk_timeout: float = DEFAULT_CHUNK_TIMEOUT, starts=None) -> dict:
+    """`starts`: a `StartSet` (or the path of one) to perturb from; default the
+    controller's nominal state."""
     from controllers import make_controller
 
     model = load_model(model_name)
@@ -123,6 +126,11 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     if n < 1:
         raise UserError(f"--n must be at least 1, got {n}")
     config.validate()
+    if starts is None:
+        starts = StartSet.nominal(model, controller)
+    elif not isinstance(starts, StartSet):
+        starts = load_starts(starts, model)
+    starts = check_starts(starts, model)
     folder = pathlib.Path(out)
     n_shards = -(-n // config.chunk_size)
     meta = {
@@ -131,6 +139,7 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         "seed": seed, "n": n,
         "feature_names": feature_names(model), "config": config.to_dict(),
         "chunk_size": config.chunk_size, "n_shards": n_shards, "complete": False,
+        "starts": starts.describe(),
         "n_success": 0, "n_failure": 0, "n_diverged": 0,
         "devices": [str(d) for d in jax.devices()],
         "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__},
@@ -138,17 +147,17 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     writer = jax.process_index() == 0  # under jax.distributed only process 0 writes
     if not writer:
         return _sample(model, controller, n, seed, folder, config, meta, writer, 0, progress,
-                       chunk_timeout)
+                       chunk_timeout, starts)
     if folder.exists() and not folder.is_dir():
         raise UserError(f"{folder}: exists and is not a folder")
     with FolderLock(folder):
         done = _prepare_folder(folder, meta, overwrite)
         return _sample(model, controller, n, seed, folder, config, meta, writer, done, progress,
-                       chunk_timeout)
+                       chunk_timeout, starts)
 
 
 def _sample(model, controller, n: int, seed: int, folder: pathlib.Path, config, meta: dict,
-            writer: bool, done: int, progress: bool, chunk_timeout: float) -> dict:
+            writer: bool, done: int, progress: bool, chunk_timeout: float, starts) -> dict:
     n_shards = meta["n_shards"]
     if jax.process_count() > 1:  # every process must walk the same chunks
         from jax.experimental import multihost_utils
@@ -175,7 +184,7 @@ def _sample(model, controller, n: int, seed: int, folder: pathlib.Path, config, 
               chunk_timeout, "compiling the sampler")
         for i in range(done, n_shards):
             lo, hi = i * config.chunk_size, min((i + 1) * config.chunk_size, n)
-            future = pool.submit(sampler.run, np.arange(lo, hi), config, seed)
+            future = pool.submit(sampler.run, np.arange(lo, hi), config, seed, starts)
             batch = _wait(future, bar, f"sampling chunk {i + 1}/{n_shards}", chunk_timeout,
                           f"chunk {i} (samples {lo}-{hi - 1})",
                           f"shards 0-{i - 1} are valid; " if i else "")

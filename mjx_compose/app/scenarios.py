@@ -22,7 +22,7 @@ import numpy as np
 from mjx_compose.app.viewer import rerun_command
 from mjx_compose.errors import UserError, unknown_name
 from mjx_compose.model import Model, load_model
-from mjx_compose.supervisor import Record, Supervisor, UserCommand
+from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
 SCENARIOS = ("push-recovery", "getup-prone", "getup-supine")
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
@@ -114,8 +114,11 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
                  commands: Sequence[UserCommand] = (), preconditions=None,
                  push_force: float | None = None, push_direction: float | None = None,
                  push_band: str | None = None, rrd=None, progress: bool = False,
-                 push_start: float = PUSH_START,
-                 push_duration: float = PUSH_DURATION) -> tuple[dict, Record]:
+                 push_start: float = PUSH_START, push_duration: float = PUSH_DURATION,
+                 learned_only: bool = False) -> tuple[dict, Record]:
+    """`learned_only`: every controller but `default` bids on its learned margin alone
+    (outside a learned pre-condition's data its controller is not eligible); else a
+    manual pre-condition answers there, and for controllers without a learned one."""
     from controllers import make_controller
     from controllers.registry import controller_names
 
@@ -129,7 +132,13 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     names = controller_names(model_name)
     learned = {} if preconditions in (None, "manual") else load_preconditions(
         model, preconditions, names)
-    supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned)
+    if learned_only:
+        missing = [n for n in names if n != "default" and n not in learned]
+        if missing:
+            raise UserError(f"--learned-only needs a learned pre-condition for every controller "
+                            f"but default; {preconditions} has none for {', '.join(missing)}")
+    supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned,
+                            SupervisorConfig(outside_data="no" if learned_only else "manual"))
     qpos, qvel = start_state(model, scenario)
     push, force, direction = None, 0.0, 0.0
     if scenario == "push-recovery":
@@ -164,6 +173,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": push_start, "push_duration_s": push_duration,
         "preconditions": {n: "learned" if n in learned else "manual" for n in names},
+        "learned_only": learned_only,
         "learned_answered": answered.shares(record),
         "chain": record.chain(),
         "events": [e._asdict() for e in record.events],
@@ -239,7 +249,10 @@ def describe(result: dict) -> str:
                      f"{result['push_duration_s']:.2f} s at {result['push_start_s']:.2f} s")
     manual = [n for n, kind in result["preconditions"].items() if kind == "manual"]
     learned = [n for n, kind in result["preconditions"].items() if kind == "learned"]
-    if learned:
+    if learned and result.get("learned_only"):
+        lines.append(f"learned pre-conditions only ({', '.join(learned)}); outside its "
+                     f"training data a controller is not eligible; default bids as always")
+    elif learned:
         lines.append(f"learned pre-conditions: {', '.join(learned)}; manual (no learned "
                      f"one given): {', '.join(manual)}")
         shares = ", ".join(f"{n} {100 * v:.0f}%" for n, v in result["learned_answered"].items())

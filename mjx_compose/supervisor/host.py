@@ -32,7 +32,9 @@ class Supervisor:
     """Drives one figure (MuJoCo C physics) with a set of bidding controllers.
 
     `preconditions` maps a controller name to a learned pre-condition (from
-    `learning.precondition.load`); the others use their manual `pre`.
+    `learning.precondition.load`); the others use their manual `pre`. Where the state lies
+    outside a learned pre-condition's data, `config.outside_data` says who answers: the
+    manual pre-condition, or nobody (the controller is not eligible).
     """
 
     def __init__(self, model: Model, controllers: Sequence[Controller],
@@ -117,8 +119,9 @@ class Supervisor:
             handover, np.cumsum([width, n, n, 4]))
         learned, inside = self._learned.values(x), inside > 0.5
         slots = self.learned_slots
-        margins = fused.set_at(margins, slots, jnp.where(inside, learned,
-                                                         fused.take(margins, slots)))
+        outside = (fused.take(margins, slots) if self.config.outside_data == "manual"
+                   else jnp.full(len(slots), -1.0, jnp.float32))
+        margins = fused.set_at(margins, slots, jnp.where(inside, learned, outside))
         ok, done, sustains = flags[0] > 0.5, flags[1] > 0.5, flags[3] > 0.5
         margins, eligible, winner, _, _ = decide(flags[2], self.default_index, sustains,
                                                  margins, scores, ok, done)

@@ -1,0 +1,245 @@
+"""The `mjx-compose learn` job: a learned pre-condition for every controller of a model,
+sampled where the supervisor hands over (docs/design.md, "Learning where the chain hands
+over").
+
+Each round harvests hand-over states from push-recovery runs (round 1 under manual
+pre-conditions, later rounds under the previous round's learned pre-conditions alone),
+samples each controller from them (plus its nominal state, where it has one) with a short
+perturbation, and trains the JAX SVM on every round's samples so far. The folder:
+
+    OUT/learn.json                     the settings (a rerun with others is refused)
+    OUT/round-R/harvest.json           hand-overs and runs of round R
+    OUT/round-R/starts/<controller>.npz
+    OUT/round-R/data/<controller>/     a dataset (`mjx-compose inspect`)
+    OUT/round-R/preconditions/<controller>/
+    OUT/preconditions/<controller>/    the last round's: what `run` and `evaluate` take
+    OUT/report.json, OUT/report.md     per controller: samples, base rate, held-out
+                                       precision and recall, support vectors, times
+
+Every step is kept when done, so an interrupted `learn` resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import shutil
+import time
+
+from mjx_compose.errors import UserError
+from mjx_compose.model import load_model
+from mjx_compose.sampler import SamplerConfig
+from mjx_compose.starts import START_CAPACITY, StartSet
+from mjx_compose.starts import load as load_starts
+
+FORMAT = "mjx-compose-learn/1"
+
+
+def default_sampler_config() -> SamplerConfig:
+    """The perturbation of a hand-over state: short and mild, so that the samples stay
+    near the states the chain meets (the nominal-state default pushes for 0.3 s)."""
+    return SamplerConfig(perturb_seconds=0.1, min_force=0.0, max_force=150.0,
+                         max_target_offset=0.1)
+
+
+@dataclasses.dataclass(frozen=True)
+class LearnSettings:
+    model: str
+    controllers: tuple
+    rounds: int = 2
+    runs: int = 100  # push-recovery runs harvested per round
+    first_seed: int = 0  # round R harvests seeds first_seed + (R-1)*runs ...
+    n: int = 2048  # samples per controller per round
+    seed: int = 0  # sampler seed of round 1 (round R: seed + R - 1)
+    kernel: str = "rbf"
+    C: float = 1.0
+    target_precision: float = 0.98
+    sampler: dict = dataclasses.field(default_factory=lambda: default_sampler_config().to_dict())
+
+    def to_dict(self) -> dict:
+        return {"format": FORMAT, **dataclasses.asdict(self),
+                "controllers": list(self.controllers)}
+
+
+def learnable(model_name: str) -> list[str]:
+    """Every controller but `default` (which takes the figure when nobody else may)."""
+    from controllers.registry import controller_names
+
+    return [n for n in controller_names(model_name) if n != "default"]
+
+
+def check_settings(settings: LearnSettings) -> None:
+    from learning.kernels import KERNELS
+
+    known = learnable(settings.model)
+    unknown = [c for c in settings.controllers if c not in known]
+    if unknown:
+        raise UserError(f"unknown controller {unknown[0]!r} for model {settings.model!r}; "
+                        f"learnable: {', '.join(known)}")
+    if not settings.controllers:
+        raise UserError("--controllers: give at least one controller")
+    if settings.kernel not in KERNELS:
+        raise UserError(f"unknown kernel {settings.kernel!r}; known: {', '.join(KERNELS)}")
+    for name in ("rounds", "runs", "n"):
+        if getattr(settings, name) < 1:
+            raise UserError(f"--{name} must be at least 1, got {getattr(settings, name)}")
+    SamplerConfig(**settings.sampler).validate()
+
+
+def _claim_folder(out: pathlib.Path, settings: LearnSettings, overwrite: bool) -> None:
+    path = out / "learn.json"
+    if path.exists() and not overwrite:
+        try:
+            old = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise UserError(f"{path}: malformed; use --overwrite to start over") from None
+        if old != settings.to_dict():
+            changed = [k for k, v in settings.to_dict().items() if old.get(k) != v]
+            raise UserError(f"{out}: holds a learn run with a different "
+                            f"{', '.join(changed)}; use --overwrite or another --out")
+        return
+    if overwrite:
+        for part in list(out.glob("round-*")) + [out / "preconditions"]:
+            if part.is_dir():
+                shutil.rmtree(part)
+        for name in ("report.json", "report.md"):
+            (out / name).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(settings.to_dict(), indent=2) + "\n")
+
+
+def run(settings: LearnSettings, out, overwrite: bool = False, progress: bool = True,
+        say=print) -> dict:
+    from mjx_compose.app.sample_job import FolderLock
+
+    check_settings(settings)
+    out = pathlib.Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    with FolderLock(out):
+        _claim_folder(out, settings, overwrite)
+        start = time.perf_counter()
+        rows = {c: {"controller": c, "sample_s": 0.0, "harvested_states": 0}
+                for c in settings.controllers}
+        for r in range(1, settings.rounds + 1):
+            _round(settings, out, r, rows, progress, say)
+        final = out / "preconditions"
+        last = out / f"round-{settings.rounds}" / "preconditions"
+        if final.exists():
+            shutil.rmtree(final)
+        shutil.copytree(last, final)
+        report = {"format": FORMAT, "model": settings.model, "out": str(out),
+                  "preconditions": str(final), "settings": settings.to_dict(),
+                  "wall_s": round(time.perf_counter() - start, 1),
+                  "controllers": list(rows.values())}
+        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        (out / "report.md").write_text(report_table(report) + "\n")
+        return report
+
+
+def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, progress, say):
+    from controllers import make_controller
+    from learning import train
+    from mjx_compose.app import sample_job
+
+    model = load_model(settings.model)
+    folder = out / f"round-{r}"
+    starts = _harvested(settings, out, r, progress, say)
+    config = SamplerConfig(**settings.sampler)
+    for k, name in enumerate(settings.controllers, 1):
+        controller = make_controller(settings.model, name)
+        row = rows[name]
+        chosen = _start_set(model, controller, starts.get(name), settings.seed)
+        if chosen is None:
+            raise UserError(f"round {r}: no hand-overs to {name} and it has no nominal state; "
+                            f"nothing to sample it from (more --runs)")
+        row["harvested_states"] += 0 if name not in starts else starts[name].count
+        say(f"round {r}/{settings.rounds} [{k}/{len(settings.controllers)}] {name}: "
+            f"{settings.n} samples from {chosen.count} start states")
+        began = time.perf_counter()
+        sample_job.run(settings.model, name, settings.n, settings.seed + r - 1,
+                       folder / "data" / name, config, progress=progress, starts=chosen)
+        row["sample_s"] = round(row["sample_s"] + time.perf_counter() - began, 1)
+        data = [out / f"round-{q}" / "data" / name for q in range(1, r + 1)]
+        result = train.train(data, folder / "preconditions" / name, kernel=settings.kernel,
+                             C=settings.C, target_precision=settings.target_precision,
+                             seed=settings.seed)
+        row.update(samples=result["n_samples"], base_rate=result["base_rate"],
+                   precision=result["validation"]["precision"],
+                   recall=result["validation"]["recall"],
+                   threshold=round(result["validation"]["threshold"], 4),
+                   n_validation=result["n_validation"], support_vectors=result["n_support"],
+                   train_s=result["train_seconds"])
+
+
+def _start_set(model, controller, harvested: StartSet | None, seed: int) -> StartSet | None:
+    """The round's harvested states of `controller` (thinned to fit one program, in an
+    order shuffled by `seed`, so that fewer samples than states still spread over every
+    run) and its nominal state, where it has one, as a quarter of the set: a controller
+    the chain rarely hands over to is still sampled where the paper samples it."""
+    import numpy as np
+
+    nominal = None
+    if controller.nominal_state(model) is not None:
+        nominal = StartSet.nominal(model, controller)
+    if harvested is None:
+        return nominal
+    harvested = harvested.capped(START_CAPACITY * 3 // 4)
+    order = np.random.default_rng(seed).permutation(harvested.count)
+    harvested = harvested._replace(qpos=harvested.qpos[order], qvel=harvested.qvel[order])
+    if nominal is None:
+        return harvested
+    copies = max(1, -(-harvested.count // 3))
+    repeated = nominal._replace(qpos=np.repeat(nominal.qpos, copies, axis=0),
+                                qvel=np.repeat(nominal.qvel, copies, axis=0))
+    mixed = repeated.joined(harvested)
+    order = np.random.default_rng(seed + 1).permutation(mixed.count)
+    return mixed._replace(qpos=mixed.qpos[order], qvel=mixed.qvel[order])
+
+
+def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say) -> dict:
+    """Round `r`'s hand-over states per controller, harvested once and kept on disk."""
+    from mjx_compose.app.harvest import TRAINING_OFFSETS, harvest
+    from mjx_compose.app.scenarios import load_preconditions
+
+    folder = out / f"round-{r}"
+    summary = folder / "harvest.json"
+    model = load_model(settings.model)
+    if summary.exists():
+        meta = json.loads(summary.read_text())
+        return {name: load_starts(folder / "starts" / f"{name}.npz", model)
+                for name in meta["controllers_with_states"]}
+    seeds = range(settings.first_seed + (r - 1) * settings.runs,
+                  settings.first_seed + r * settings.runs)
+    learned = None
+    if r > 1:
+        from controllers.registry import controller_names
+
+        learned = load_preconditions(model, out / f"round-{r - 1}" / "preconditions",
+                                     controller_names(settings.model))
+    say(f"round {r}/{settings.rounds}: harvesting hand-overs from {settings.runs} push-recovery "
+        f"runs (seeds {seeds[0]}-{seeds[-1]}, "
+        f"{'manual pre-conditions' if learned is None else 'learned pre-conditions only'})")
+    result = harvest(settings.model, seeds, learned, "manual" if learned is None else "no",
+                     TRAINING_OFFSETS, progress=progress, label=f"round {r}: harvesting")
+    for name, starts in result.starts.items():
+        starts.save(folder / "starts" / f"{name}.npz")
+    folder.mkdir(parents=True, exist_ok=True)
+    summary.write_text(json.dumps({
+        "runs": result.runs, "balanced": result.balanced, "handovers": result.handovers,
+        "controllers_with_states": sorted(result.starts),
+        "states": {n: s.count for n, s in result.starts.items()}}, indent=2) + "\n")
+    say(f"  {result.balanced}/{result.runs} runs ended balanced; hand-overs: "
+        + ", ".join(f"{n} {c}" for n, c in result.handovers.items()))
+    return result.starts
+
+
+def report_table(report: dict) -> str:
+    lines = ["| controller | samples | base rate | precision | recall | support vectors | "
+             "sampling s | training s |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for row in report["controllers"]:
+        lines.append(f"| {row['controller']} | {row['samples']} | {row['base_rate']:.2f} | "
+                     f"{row['precision']:.3f} | {row['recall']:.3f} | {row['support_vectors']} |"
+                     f" {row['sample_s']:.0f} | {row['train_s']:.1f} |")
+    return "\n".join(lines)

@@ -1,0 +1,226 @@
+"""Learned pre-conditions where the chain hands over: start sets, hand-over harvesting,
+the learned-only supervisor, and `learn` / `evaluate` end to end."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import mjx_compose
+from controllers import make_controller
+from learning.kernels import KernelParams
+from learning.precondition import LearnedPrecondition
+from mjx_compose import sampler
+from mjx_compose.app import evaluate_job, learn_job
+from mjx_compose.app.cli import main
+from mjx_compose.app.harvest import EVALUATION_OFFSETS, Harvest, harvest, require_handovers
+from mjx_compose.errors import UserError
+from mjx_compose.features import feature_names
+from mjx_compose.sampler import FAILURE, SUCCESS
+from mjx_compose.starts import StartSet, load as load_starts
+from mjx_compose.supervisor import Supervisor, SupervisorConfig
+
+# The program test_sampler compiles: only the chunk size is static.
+CONFIG = sampler.SamplerConfig(chunk_size=64, time_limit=2.0)
+STILL = dataclasses.replace(CONFIG, perturb_seconds=0.0, max_force=0.0, max_target_offset=0.0)
+
+
+def quiet(*_):
+    pass
+
+
+@pytest.fixture(scope="module")
+def balance(planar):
+    return make_controller("planar", "balance")
+
+
+def test_the_nominal_start_set_gives_the_nominal_samples_bit_for_bit(planar, balance):
+    a = sampler.sample(planar, balance, 64, 3, CONFIG)
+    b = sampler.sample(planar, balance, 64, 3, CONFIG, StartSet.nominal(planar, balance))
+    for field in ("x", "outcome", "steps", "force"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def _standing_and_falling(planar, balance) -> StartSet:
+    qpos, qvel = balance.nominal_state(planar)
+    falling = np.array(qvel, np.float32)
+    falling[0] = 2.5  # the root moving forward at 2.5 m/s: far past what ankles can stop
+    return StartSet(np.stack([qpos, qpos]).astype(np.float32),
+                    np.stack([qvel, falling]).astype(np.float32), "planar", {"kind": "test"})
+
+
+def test_unperturbed_samples_label_each_start_state_itself(planar, balance):
+    starts = _standing_and_falling(planar, balance)
+    batch = sampler.sample(planar, balance, 4, 0, STILL, starts)
+    # Sample i starts from state i mod 2, unperturbed: the same features both times.
+    np.testing.assert_array_equal(batch.x[0], batch.x[2])
+    np.testing.assert_array_equal(batch.x[1], batch.x[3])
+    names = feature_names(planar)
+    assert batch.x[1, names.index(f"qvel:{planar.dof_names[0]}")] == pytest.approx(2.5)
+    assert list(batch.outcome) == [SUCCESS, FAILURE, SUCCESS, FAILURE]
+
+
+def test_a_start_set_reads_back_and_a_bad_one_is_refused(tmp_path, planar, balance, skeleton):
+    starts = _standing_and_falling(planar, balance)
+    starts.save(tmp_path / "s.npz")
+    back = load_starts(tmp_path / "s.npz", planar)
+    np.testing.assert_array_equal(back.qpos, starts.qpos)
+    np.testing.assert_array_equal(back.qvel, starts.qvel)
+    assert back.source == {"kind": "test"}
+    with pytest.raises(UserError, match="for model 'planar', not 'skeleton'"):
+        load_starts(tmp_path / "s.npz", skeleton)
+    starts._replace(qpos=starts.qpos[:, :5]).save(tmp_path / "narrow.npz")
+    with pytest.raises(UserError, match="needs \\(k, 16\\) positions"):
+        load_starts(tmp_path / "narrow.npz", planar)
+    nan = starts.qvel.copy()
+    nan[0, 0] = np.nan
+    starts._replace(qvel=nan).save(tmp_path / "nan.npz")
+    with pytest.raises(UserError, match="NaN"):
+        load_starts(tmp_path / "nan.npz", planar)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(UserError, match="not a start set"):
+        load_starts(tmp_path / "junk.npz", planar)
+
+
+def test_sample_from_a_start_set_of_another_model_exits_2_and_writes_nothing(
+        tmp_path, planar, balance, capsys):
+    _standing_and_falling(planar, balance).save(tmp_path / "s.npz")
+    out = tmp_path / "data"
+    code = main(["sample", "--model", "skeleton", "--controller", "balance", "--n", "8",
+                 "--starts", str(tmp_path / "s.npz"), "--out", str(out)])
+    assert code == 2
+    assert "for model 'planar', not 'skeleton'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def large_push_harvest():
+    # Seed 2 draws a large push: balance, then the fall and get-up chain.
+    return harvest("planar", [2], offsets=EVALUATION_OFFSETS)
+
+
+def test_harvest_captures_every_handover_and_its_neighbours(planar, large_push_harvest):
+    h = large_push_harvest
+    assert h.handovers["fall"] >= 1 and h.handovers["crouch-to-stand"] >= 1
+    for name, starts in h.starts.items():
+        at_handover = h.offsets[name] == 0.0
+        assert at_handover.sum() == h.handovers[name]
+        assert starts.count <= len(EVALUATION_OFFSETS) * h.handovers[name]
+        assert set(np.round(h.offsets[name], 3)) <= set(EVALUATION_OFFSETS)
+        # Under manual pre-conditions the controller won the bid there: its own held.
+        controller = make_controller("planar", name)
+        margins = evaluate_job.manual_margins(planar, controller, starts)
+        assert np.all(margins[at_handover] > 0), name
+
+
+def test_an_empty_harvest_is_a_user_error():
+    empty = Harvest({}, {}, {}, {"fall": 0}, runs=3, balanced=3)
+    with pytest.raises(UserError, match="no hand-overs to fall in 3 runs"):
+        require_handovers(empty, ["fall"])
+
+
+def _constant_precondition(planar, mean, scale) -> LearnedPrecondition:
+    """An RBF machine whose margin is about +1 wherever its (tiny) data region reaches."""
+    d = len(feature_names(planar))
+    return LearnedPrecondition(
+        model="planar", model_sha256=planar.xml_sha256, controller="balance",
+        feature_names=feature_names(planar), kernel=KernelParams("rbf", 1e-6, 3, 0.0),
+        support_vectors=np.zeros((1, d), np.float32), dual_coef=np.ones(1, np.float32),
+        intercept=0.0, threshold=0.0, feature_mean=np.asarray(mean, np.float32),
+        feature_scale=np.full(d, scale, np.float32), info={})
+
+
+@pytest.mark.parametrize("outside, balance_wins", [("manual", True), ("no", False)])
+def test_outside_its_data_a_learned_only_precondition_says_no(planar, outside, balance_wins):
+    from controllers import poses
+
+    far = np.full(len(feature_names(planar)), 100.0)  # no state of the figure lies there
+    pre = _constant_precondition(planar, far, 1e-3)
+    controllers = [make_controller("planar", n) for n in ("default", "balance")]
+    supervisor = Supervisor(planar, controllers, {"balance": pre},
+                            SupervisorConfig(outside_data=outside))
+    supervisor.reset(*poses.standing_state(planar))
+    for _ in range(20):
+        supervisor.step()
+    assert (supervisor.names[supervisor.active] == "balance") == balance_wins
+    if not balance_wins:
+        assert supervisor.margins[1] == -1.0
+        assert supervisor.manual_margins[1] > 0  # the manual one would have said yes
+
+
+def test_inside_its_data_the_learned_margin_decides(planar):
+    from controllers import poses
+    from mjx_compose import physics, sensors
+
+    qpos, qvel = poses.standing_state(planar)
+    data = physics.make_data(planar, qpos, qvel)
+    x = np.asarray(mjx_compose.features.features(planar, data, sensors.read(planar, data)))
+    pre = _constant_precondition(planar, x, 1.0)
+    pre = dataclasses.replace(pre, intercept=-3.0)  # margin about -2 everywhere: never
+    supervisor = Supervisor(planar, [make_controller("planar", n) for n in ("default", "balance")],
+                            {"balance": pre}, SupervisorConfig(outside_data="no"))
+    supervisor.reset(qpos, qvel)
+    for _ in range(20):
+        supervisor.step()
+    assert supervisor.names[supervisor.active] == "default"
+    assert supervisor.margins[1] == pytest.approx(-2.0, abs=0.05)
+
+
+def test_learn_and_evaluate_refuse_bad_input_before_any_work(tmp_path, capsys):
+    out = tmp_path / "learned"
+    cases = [
+        (["learn", "--model", "nope", "--out", str(out)], "unknown model 'nope'"),
+        (["learn", "--model", "planar", "--controllers", "default", "--out", str(out)],
+         "unknown controller 'default' for model 'planar'; learnable: balance"),
+        (["learn", "--model", "planar", "--runs", "0", "--out", str(out)], "at least 1"),
+        (["evaluate", "--preconditions", str(tmp_path / "none")], "--preconditions"),
+        (["evaluate", "--preconditions", str(tmp_path), "--runs", "5"],
+         "no learned pre-conditions inside"),
+        (["run", "--scenario", "push-recovery", "--learned-only"],
+         "--learned-only needs --preconditions"),
+        (["run", "--controller", "balance", "--learned-only"], "--learned-only needs --scenario"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (argv, err)
+    assert not out.exists()
+
+
+def _tiny_settings(**changes) -> learn_job.LearnSettings:
+    config = dataclasses.replace(learn_job.default_sampler_config(), chunk_size=64,
+                                 time_limit=2.0)
+    settings = learn_job.LearnSettings("planar", ("balance",), rounds=2, runs=3, n=64,
+                                       sampler=config.to_dict())
+    return dataclasses.replace(settings, **changes)
+
+
+@pytest.mark.slow
+def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys):
+    out = tmp_path / "learned"
+    report = learn_job.run(_tiny_settings(), out, progress=False, say=quiet)
+    row = report["controllers"][0]
+    assert row["controller"] == "balance" and row["samples"] == 128  # two rounds of 64
+    assert (out / "preconditions" / "balance" / "precondition.json").is_file()
+    second = json.loads((out / "round-2" / "harvest.json").read_text())
+    assert second["runs"] == 3 and second["handovers"]["balance"] >= 3
+    data = out / "round-2" / "data" / "balance"
+    meta = json.loads((data / "meta.json").read_text())
+    assert meta["starts"]["source"]["kind"] == "joined"  # nominal and harvested states
+
+    # A rerun finds every step done; other settings in the same folder are refused.
+    stamp = (data / "shard-00000.npz").stat().st_mtime_ns
+    again = learn_job.run(_tiny_settings(), out, progress=False, say=quiet)
+    assert (data / "shard-00000.npz").stat().st_mtime_ns == stamp
+    assert again["controllers"][0]["threshold"] == row["threshold"]
+    with pytest.raises(UserError, match="different n"):
+        learn_job.run(_tiny_settings(n=96), out, progress=False, say=quiet)
+
+    result = evaluate_job.run(out / "preconditions", runs=2, first_seed=5000, mujoco_check=4,
+                              progress=False, say=quiet, chunk_size=64)
+    rows = {r["controller"]: r for r in result["rows"]}
+    assert rows["balance"]["states"] >= 2 and "learned" in rows["balance"]
+    assert rows["balance"]["mujoco_agreement"]["agreement"] >= 0.75
+    text = evaluate_job.table(result)
+    assert "| balance |" in text and "seeds 5000-5001" in text
