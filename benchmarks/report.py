@@ -46,14 +46,17 @@ def supervisor_rows(name: str) -> tuple[list[str], dict | None]:
         return [], None
     r = env["results"]
     rows = []
-    for label in ("manual", "learned"):
+    for label in ("manual", "learned", "learned-only"):
         if label not in r:
             continue
         bands = r[label]["bands"]
         seeds = next(iter(bands.values()))["seeds"]
         counts = " / ".join(_pct(b["recovered_fraction"]) for b in bands.values())
         rtf = " / ".join(f"{b['real_time_factor']:.1f}" for b in bands.values())
-        rows.append(f"| {label}{' (' + ', '.join(r[label]['learned']) + ')' if r[label]['learned'] else ''} "
+        learned = r[label]["learned"]
+        named = f" ({len(learned)} learned)" if len(learned) > 3 else (
+            f" ({', '.join(learned)})" if learned else "")
+        rows.append(f"| {label}{named} "
                     f"| {seeds[0]}-{seeds[1]} | {counts} | {rtf} "
                     f"| {r[label]['supervisor_over_mujoco_c']:.3f} |")
     return rows, env
@@ -91,6 +94,49 @@ def svm_rows() -> tuple[list[str], dict | None]:
     return rows, env
 
 
+def _pr(scores: dict | None) -> str:
+    if not scores:
+        return "-"
+    p = "-" if scores["precision"] is None else f"{scores['precision']:.2f}"
+    r = "-" if scores["recall"] is None else f"{scores['recall']:.2f}"
+    return f"{p} / {r}"
+
+
+def handover_rows(chain: str = "manual") -> tuple[list[str], dict | None]:
+    env = _read("handover")
+    if env is None or chain not in env["results"]:
+        return [], env
+    rows = []
+    for row in env["results"][chain]["rows"]:
+        auc = row.get("learned_auc")
+        rows.append(f"| {row['controller']} | {row['states']} ({row['successes']}) "
+                    f"| {_pr(row['manual'])} | {_pr(row.get('learned'))} "
+                    f"| {'-' if auc is None else f'{auc:.2f}'} |")
+    return rows, env
+
+
+def learn_rows(env: dict) -> list[str]:
+    return [f"| {r['controller']} | {r['samples']} | {r['base_rate']:.2f} | {r['precision']:.3f}"
+            f" / {r['recall']:.3f} | {r['support_vectors']} | {r['sample_s']:.0f} "
+            f"| {r['train_s']:.1f} |" for r in env["results"]["learn"]["controllers"]]
+
+
+HANDOVER_HEAD = ["| controller | states (successes) | manual precision / recall "
+                 "| learned precision / recall | learned AUC |",
+                 "| --- | --- | --- | --- | --- |"]
+LEARN_HEAD = ["| controller | samples | base rate | held-out precision / recall "
+              "| support vectors | sampling s | training s |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+
+
+def _handover_caption(env: dict, chain: str) -> str:
+    r = env["results"][chain]
+    return (f"{r['runs']} push-recovery runs on seeds {r['seeds'][0]}-{r['seeds'][1]} (no "
+            f"harvest or training used them), a supervisor on {chain} pre-conditions; the "
+            f"states at every hand-over and 50/100/200 ms either side, each labelled by "
+            f"running that controller alone:")
+
+
 SUPERVISOR_HEAD = ["| pre-conditions | push seeds | recovered % (small / medium / large) "
                    "| real-time factor | supervisor / MuJoCo C |", "| --- | --- | --- | --- | --- |"]
 SAMPLER_HEAD = ["| model | MJX, 1 device | MJX, all devices | MuJoCo C | MJX / C (steps) "
@@ -105,7 +151,15 @@ def readme_block() -> str:
     sup, sup_env = supervisor_rows("supervisor_2000")
     samp, samp_env = sampler_rows()
     svm, svm_env = svm_rows()
-    lines = [BEGIN, "", "Push recovery (planar robot, 100 random 0.2 s pushes per band: small "
+    hand, hand_env = handover_rows("manual")
+    learned = []
+    if hand:
+        learned = ["Learned pre-conditions (`mjx-compose learn --model planar`, "
+                   f"{hand_env['results']['learn']['wall_s'] / 60:.0f} minutes on "
+                   f"{hand_env['machine']['cores']} cores) on "
+                   + _handover_caption(hand_env, "manual")[0].lower()
+                   + _handover_caption(hand_env, "manual")[1:], "", *HANDOVER_HEAD, *hand, ""]
+    lines = [BEGIN, "", *learned, "Push recovery (planar robot, 100 random 0.2 s pushes per band: small "
              "40-120 N, medium 120-250 N, large 250-450 N; recovered = balance active with its "
              "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
@@ -115,7 +169,9 @@ def readme_block() -> str:
              "(largest size per kernel):", "", *SVM_HEAD,
              *_largest_per_kernel(svm), "",
              "Regenerate: `python benchmarks/supervisor.py --first-seed 2000 --out "
-             "benchmarks/results/supervisor_2000.json --preconditions runs/demo/preconditions`, "
+             "benchmarks/results/supervisor_2000.json --preconditions "
+             "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
+             "runs/planar-learned`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
@@ -142,13 +198,24 @@ def results_page() -> str:
             continue
         out += [f"## {title}", "", f"`{env.get('command', 'python benchmarks/supervisor.py')}`"
                 f" ({_machine(env)})", "", *SUPERVISOR_HEAD, *rows, ""]
-        for label in ("manual", "learned"):
+        for label in ("manual", "learned", "learned-only"):
             r = env["results"].get(label)
             if r:
                 out.append(f"- {label}: one tick {r['tick_us']} us, one bid {r['bid_us']} us; "
                            f"MuJoCo C alone on the same run, real-time factor "
                            f"{r['mujoco_c_real_time_factor']}")
         out.append("")
+    env = _read("handover")
+    if env is not None:
+        out += ["## Learned pre-conditions on the states the chain hands over in", "",
+                f"`{env.get('command', 'python benchmarks/handover.py')}` ({_machine(env)})", "",
+                "What `learn` wrote (held-out: a quarter of its own samples):", "",
+                *LEARN_HEAD, *learn_rows(env), "",
+                f"`learn` took {env['results']['learn']['wall_s'] / 60:.1f} minutes in all.", ""]
+        for chain in ("manual", "learned-only"):
+            rows, _ = handover_rows(chain)
+            if rows:
+                out += [_handover_caption(env, chain), "", *HANDOVER_HEAD, *rows, ""]
     rows, env = sampler_rows()
     if env is not None:
         out += ["## Sampler: MJX against MuJoCo C", "",

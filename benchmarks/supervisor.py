@@ -1,9 +1,10 @@
 """Push-recovery under the supervisor: how often the planar robot ends upright and balanced,
-by push band, with manual (and, if given, learned) pre-conditions; the real-time factor,
+by push band, with manual pre-conditions (and, given learned ones, with them where their
+data reaches, and with them alone: `learned-only`); the real-time factor,
 the cost of one tick and of the bid inside it, and the same run's physics alone in
 MuJoCo C (`mujoco.rollout`) as the peer. Writes benchmarks/results/supervisor.json.
 
-    python benchmarks/supervisor.py [--runs 100] [--preconditions runs/demo/preconditions]
+    python benchmarks/supervisor.py [--runs 100] [--preconditions runs/planar-learned/preconditions]
     # pushes the controllers were never tuned on (the default seeds 0-99 were looked at):
     python benchmarks/supervisor.py --first-seed 2000 --out benchmarks/results/supervisor_2000.json
 
@@ -32,7 +33,7 @@ from controllers.registry import controller_names
 from mjx_compose.model import load_model
 from mjx_compose.app.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, pelvis_push,
                                    load_preconditions, random_push, run_until_balanced)
-from mjx_compose.supervisor import Supervisor
+from mjx_compose.supervisor import Supervisor, SupervisorConfig
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "supervisor.json"
 SECONDS, HOLD = 10.0, 0.5
@@ -141,12 +142,15 @@ def main() -> None:
     model = load_model("planar")
     names = controller_names("planar")
     results = {"model": "planar", "seconds": SECONDS, "push_seconds": PUSH_DURATION}
-    variants = {"manual": {}}
+    variants = {"manual": ({}, "manual")}
     if args.preconditions:
-        variants["learned"] = load_preconditions(model, args.preconditions, names)
-    for label, learned in variants.items():
+        learned = load_preconditions(model, args.preconditions, names)
+        variants["learned"] = (learned, "manual")
+        variants["learned-only"] = (learned, "no")
+    for label, (learned, outside) in variants.items():
         start = time.perf_counter()
-        supervisor = Supervisor(model, [make_controller(model, n) for n in names], learned)
+        supervisor = Supervisor(model, [make_controller(model, n) for n in names], learned,
+                                SupervisorConfig(outside_data=outside))
         supervisor.reset(*poses.standing_state(model))
         supervisor.warm_up()
         compile_s = time.perf_counter() - start

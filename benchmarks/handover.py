@@ -1,0 +1,47 @@
+"""Learned pre-conditions on the states the supervisor hands over in (`mjx-compose
+evaluate`), with what `learn` cost per controller. Writes benchmarks/results/handover.json.
+
+    mjx-compose learn --model planar --out runs/planar-learned
+    python benchmarks/handover.py --learned runs/planar-learned --runs 300 --first-seed 5000
+
+`learn` harvests seeds 0-199 (two rounds of 100), so seeds from 5000 on are pushes it never
+saw. Both chains are judged: the hand-overs of a supervisor on manual pre-conditions, and
+those of one on the learned ones alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+import envelope
+import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
+from mjx_compose.app import evaluate_job
+
+RESULTS = pathlib.Path(__file__).parent / "results" / "handover.json"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--learned", type=pathlib.Path, required=True,
+                        help="a `mjx-compose learn` folder")
+    parser.add_argument("--runs", type=int, default=300)
+    parser.add_argument("--first-seed", type=int, default=5000)
+    parser.add_argument("--mujoco-check", type=int, default=100)
+    parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    args = parser.parse_args()
+    report = json.loads((args.learned / "report.json").read_text())
+    results = {"learn": {"settings": report["settings"], "wall_s": report["wall_s"],
+                         "controllers": report["controllers"]}}
+    for chain in evaluate_job.CHAINS:
+        result = evaluate_job.run(args.learned / "preconditions", args.runs, args.first_seed,
+                                  chain, args.mujoco_check)
+        print(evaluate_job.table(result))
+        results[chain] = result
+    envelope.write(args.out, "handover", results)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
