@@ -84,7 +84,8 @@ class CPeer:
         params = Params.of(CONFIG, SEED, model.dt)
         keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(params.seed), i))(
             jnp.arange(n))
-        self.force, self.offset = jax.vmap(lambda k: random_perturbation(model, params, k))(keys)
+        self.force, self.offset, _ = jax.vmap(
+            lambda k: random_perturbation(model, params, k))(keys)
         self.params = params
         mjx_data = physics.make_data(model, qpos, qvel)
         obs = sensing.read(model, mjx_data)

@@ -1,7 +1,8 @@
 """Batched pre-condition sampler (docs/paper.md, section IV).
 
 For each sample: start at the controller's nominal state (or, given a start set
-(`mjx_compose.starts`), at its state `i % k`); for `perturb_seconds` push the pelvis COM
+(`mjx_compose.starts`), at its state `i % k`); for `perturb_seconds` (or a random time
+from `min_perturb_seconds` up to it) push the pelvis COM
 with a force of random magnitude (uniform in [min_force, max_force] N) and random
 direction (uniform on the sphere; on the circle of the sagittal x-z plane for the planar
 robot) while the PD servos track the targets the controller commands at the start state
@@ -48,6 +49,10 @@ RUNNING, SUCCESS, FAILURE, DIVERGED = 0, 1, 2, 3
 @dataclass(frozen=True)
 class SamplerConfig:
     perturb_seconds: float = 0.3
+    # With a value below perturb_seconds, each sample's perturbation lasts a random time
+    # between the two (uniform): starts from a start set then keep, in part, the
+    # velocities they were captured with. None: always perturb_seconds.
+    min_perturb_seconds: float | None = None
     min_force: float = 0.0  # N
     max_force: float = 250.0  # N
     max_target_offset: float = 0.15  # rad
@@ -65,6 +70,10 @@ class SamplerConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise UserError(f"{_flag(name)} must be a positive finite number, got {value}")
+        low = self.min_perturb_seconds
+        if low is not None and (not math.isfinite(low) or not 0 <= low <= self.perturb_seconds):
+            raise UserError(f"{_flag('min_perturb_seconds')} must be between 0 and "
+                            f"{_flag('perturb_seconds')} {self.perturb_seconds}, got {low}")
         if self.min_force > self.max_force:
             raise UserError(f"{_flag('min_force')} {self.min_force} exceeds "
                             f"{_flag('max_force')} {self.max_force}")
@@ -103,6 +112,7 @@ class Params(NamedTuple):
     max_force: jax.Array
     max_target_offset: jax.Array
     perturb_steps: jax.Array
+    min_perturb_steps: jax.Array
     max_steps: jax.Array
     settle_steps: jax.Array
     start_count: jax.Array  # states in the start set (the rest of its rows is padding)
@@ -110,9 +120,11 @@ class Params(NamedTuple):
     @staticmethod
     def of(config: SamplerConfig, seed: int, dt: float, start_count: int = 1) -> "Params":
         steps = lambda seconds: np.int32(round(seconds / dt))  # noqa: E731
+        low = config.perturb_seconds if config.min_perturb_seconds is None \
+            else config.min_perturb_seconds
         return Params(np.uint32(seed), np.float32(config.min_force), np.float32(config.max_force),
                       np.float32(config.max_target_offset), steps(config.perturb_seconds),
-                      steps(config.time_limit), np.maximum(steps(config.settle_seconds), 1),
+                      steps(low), steps(config.time_limit), np.maximum(steps(config.settle_seconds), 1),
                       np.int32(start_count))
 
 
@@ -127,7 +139,12 @@ def random_perturbation(model: Model, params: Params, key):
     magnitude = jax.random.uniform(k_mag, (), minval=params.min_force, maxval=params.max_force)
     offset = params.max_target_offset * jax.random.uniform(k_off, (model.nu,), minval=-1.0,
                                                            maxval=1.0)
-    return (direction * magnitude).astype(jnp.float32), offset.astype(jnp.float32)
+    # A key of its own, so that samples with a fixed duration keep their bits.
+    span = params.perturb_steps - params.min_perturb_steps
+    steps = params.min_perturb_steps + jax.random.randint(
+        jax.random.fold_in(key, 3), (), 0, span + 1)
+    return (direction * magnitude).astype(jnp.float32), offset.astype(jnp.float32), \
+        steps.astype(jnp.int32)
 
 
 class _Lanes(NamedTuple):
@@ -141,6 +158,7 @@ class _Lanes(NamedTuple):
     force: jax.Array
     offset: jax.Array
     command: object  # the controller's command at the lane's start state (perturbation targets)
+    perturb_steps: jax.Array  # how long this lane's perturbation lasts
 
 
 class _Starts(NamedTuple):
@@ -190,13 +208,13 @@ class Sampler:
         (meaningful where `at_start`: the perturbation has just ended)."""
         model, ctrl = self.model, self.controller
         active = lane.slot >= 0
-        perturbing = lane.step < params.perturb_steps
-        at_start = lane.step == params.perturb_steps
+        perturbing = lane.step < lane.perturb_steps
+        at_start = lane.step == lane.perturb_steps
         data = lane.data
         memory = select_tree(at_start, initial_memory(ctrl, data), lane.memory)
         obs = sensing.read(model, data)
         state = physics.state_of(data)
-        t_active = (lane.step - params.perturb_steps) * model.dt
+        t_active = (lane.step - lane.perturb_steps) * model.dt
         command, new_memory = ctrl.act(obs, state, memory, t_active)
         push_command = lane.command._replace(target=lane.command.target + lane.offset)
         command = select_tree(perturbing, push_command, command)
@@ -206,7 +224,7 @@ class Sampler:
         in_control = ~perturbing
         settled = jnp.where(in_control & ctrl.post(obs, state), lane.settled + 1, 0)
         failed = in_control & ~ctrl.expected(obs, state, new_memory)
-        control_steps = lane.step + 1 - params.perturb_steps
+        control_steps = lane.step + 1 - lane.perturb_steps
         outcome = jnp.select(
             [~physics.is_finite(new_data), settled >= params.settle_steps, failed,
              control_steps >= params.max_steps],
@@ -224,14 +242,16 @@ class Sampler:
         slot = jnp.where(done, new_slot, lane.slot)
         sample = index[jnp.maximum(new_slot, 0)]
         keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(params.seed), i))(sample)
-        force, offset = jax.vmap(lambda k: random_perturbation(self.model, params, k))(keys)
+        force, offset, perturb_steps = jax.vmap(
+            lambda k: random_perturbation(self.model, params, k))(keys)
         start = jax.tree.map(lambda a: a[jnp.maximum(sample, 0) % params.start_count], starts)
         reset = lambda fresh, old: jax.tree.map(  # noqa: E731
             lambda f, o: jnp.where(done.reshape((-1,) + (1,) * (o.ndim - 1)), f, o), fresh, old)
         return _Lanes(reset(start.data, lane.data), reset(start.memory, lane.memory), slot,
                       jnp.where(done, 0, lane.step), jnp.where(done, 0, lane.settled),
                       reset(force, lane.force), reset(offset, lane.offset),
-                      reset(start.command, lane.command)), next_slot + jnp.sum(done)
+                      reset(start.command, lane.command),
+                      reset(perturb_steps, lane.perturb_steps)), next_slot + jnp.sum(done)
 
     def _local_batch(self, index, start_qpos, start_qvel, params: Params):
         n, lanes, d = index.shape[0], self.lanes, len(feature_names(self.model))
@@ -243,7 +263,8 @@ class Sampler:
             first.data, first.memory,
             jnp.full((lanes,), -1, jnp.int32), jnp.zeros((lanes,), jnp.int32),
             jnp.zeros((lanes,), jnp.int32), jnp.zeros((lanes, 3), jnp.float32),
-            jnp.zeros((lanes, self.model.nu), jnp.float32), first.command)
+            jnp.zeros((lanes, self.model.nu), jnp.float32), first.command,
+            jnp.zeros((lanes,), jnp.int32))
         lane, next_slot = self._refill(params, starts, idle, jnp.ones((lanes,), bool),
                                        jnp.int32(0), index)
         step = jax.vmap(functools.partial(self._lane_step, params))

@@ -12,7 +12,7 @@ from controllers import make_controller
 from learning.kernels import KernelParams
 from learning.precondition import LearnedPrecondition
 from mjx_compose import sampler
-from mjx_compose.app import evaluate_job, learn_job
+from mjx_compose.app import boundary, evaluate_job, learn_job
 from mjx_compose.app.cli import main
 from mjx_compose.app.harvest import EVALUATION_OFFSETS, Harvest, harvest, require_handovers
 from mjx_compose.errors import UserError
@@ -40,6 +40,19 @@ def test_the_nominal_start_set_gives_the_nominal_samples_bit_for_bit(planar, bal
     b = sampler.sample(planar, balance, 64, 3, CONFIG, StartSet.nominal(planar, balance))
     for field in ("x", "outcome", "steps", "force"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_a_random_perturbation_length_keeps_the_fixed_length_bits_at_its_bound(planar, balance):
+    fixed = sampler.sample(planar, balance, 64, 4, CONFIG)
+    bounded = sampler.sample(planar, balance, 64, 4, dataclasses.replace(
+        CONFIG, min_perturb_seconds=CONFIG.perturb_seconds))
+    np.testing.assert_array_equal(fixed.x, bounded.x)
+    varied = sampler.sample(planar, balance, 64, 4, dataclasses.replace(
+        CONFIG, min_perturb_seconds=0.0))
+    np.testing.assert_array_equal(fixed.force, varied.force)  # the same pushes, shorter
+    assert not np.array_equal(fixed.x, varied.x)
+    with pytest.raises(UserError, match="min_perturb_seconds"):
+        dataclasses.replace(CONFIG, min_perturb_seconds=0.5).validate()
 
 
 def _standing_and_falling(planar, balance) -> StartSet:
@@ -167,9 +180,13 @@ def test_inside_its_data_the_learned_margin_decides(planar):
     assert supervisor.margins[1] == pytest.approx(-2.0, abs=0.05)
 
 
-def test_learn_and_evaluate_refuse_bad_input_before_any_work(tmp_path, capsys):
+def test_learn_and_evaluate_refuse_bad_input_before_any_work(tmp_path, capsys, planar):
     out = tmp_path / "learned"
+    _constant_precondition(planar, np.zeros(len(feature_names(planar))), 1.0).save(
+        tmp_path / "some" / "balance")
     cases = [
+        (["run", "--scenario", "push-recovery", "--preconditions", str(tmp_path / "some"),
+          "--learned-only"], "has none for crouch-to-stand, double-stance-to-crouch"),
         (["learn", "--model", "nope", "--out", str(out)], "unknown model 'nope'"),
         (["learn", "--model", "planar", "--controllers", "default", "--out", str(out)],
          "unknown controller 'default' for model 'planar'; learnable: balance"),
@@ -207,7 +224,8 @@ def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys)
     assert second["runs"] == 3 and second["handovers"]["balance"] >= 3
     data = out / "round-2" / "data" / "balance"
     meta = json.loads((data / "meta.json").read_text())
-    assert meta["starts"]["source"]["kind"] == "joined"  # nominal and harvested states
+    source = meta["starts"]["source"]  # its own hand-overs, the others' and its nominal state
+    assert source["kind"] == "learn" and set(source["shares"]) == {"own", "others", "nominal"}
 
     # A rerun finds every step done; other settings in the same folder are refused.
     stamp = (data / "shard-00000.npz").stat().st_mtime_ns
@@ -224,3 +242,24 @@ def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys)
     assert rows["balance"]["mujoco_agreement"]["agreement"] >= 0.75
     text = evaluate_job.table(result)
     assert "| balance |" in text and "seeds 5000-5001" in text
+
+
+def test_screening_sees_the_start_states_that_labelling_then_runs(planar, balance):
+    starts = StartSet.nominal(planar, balance)
+    indices = boundary.SCREEN_OFFSET + np.arange(64)
+    screened = boundary.screen(planar, balance, indices, CONFIG, 5, starts)
+    labelled = boundary.label(planar, balance, indices, CONFIG, 5, starts)
+    np.testing.assert_array_equal(screened[labelled.index - boundary.SCREEN_OFFSET], labelled.x)
+    assert len(labelled.y) >= 60 and set(np.unique(labelled.y)) == {-1, 1}
+
+
+@pytest.mark.slow
+def test_boundary_focused_samples_land_nearer_the_boundary_than_uniform_ones(planar, balance):
+    starts = StartSet.nominal(planar, balance)
+    focused, _ = boundary.boundary_focused(planar, balance, 192, CONFIG, 5, starts, first=64,
+                                           batch=64, pool=4)
+    uniform = boundary.uniform(planar, balance, 192, CONFIG, 5, starts)
+    assert len(focused.y) >= 180 and focused.screened == 2 * 4 * 64
+    chosen = focused.y[len(focused.y) - 128:]  # the two rounds picked by the fit
+    # Uniform starts mostly succeed; those the fit is least sure of are far more mixed.
+    assert abs(np.mean(chosen > 0) - 0.5) < abs(np.mean(uniform.y > 0) - 0.5)

@@ -110,7 +110,8 @@ def cmd_sample(args) -> int:
     from mjx_compose.app import sample_job
     from mjx_compose.sampler import SamplerConfig
 
-    config = SamplerConfig(perturb_seconds=args.perturb_seconds, min_force=args.min_force,
+    config = SamplerConfig(perturb_seconds=args.perturb_seconds,
+                           min_perturb_seconds=args.min_perturb_seconds, min_force=args.min_force,
                            max_force=args.max_force,
                            max_target_offset=args.max_offset, time_limit=args.time_limit,
                            settle_seconds=args.settle_seconds, chunk_size=args.chunk_size)
@@ -385,6 +386,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rad, joint target offset bound")
     p.add_argument("--perturb-seconds", type=checks.non_negative, default=d.perturb_seconds,
                    help="s of push and offset targets before the controller takes over")
+    p.add_argument("--min-perturb-seconds", type=checks.non_negative,
+                   help="perturb each sample for a random time from this up to "
+                   "--perturb-seconds (default: always --perturb-seconds)")
     p.add_argument("--time-limit", type=checks.positive, default=d.time_limit,
                    help="s of controller rollout before a sample counts as failed")
     p.add_argument("--settle-seconds", type=checks.positive, default=d.settle_seconds,

@@ -22,6 +22,7 @@ Every step is kept when done, so an interrupted `learn` resumes where it stopped
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import pathlib
 import shutil
@@ -38,9 +39,11 @@ FORMAT = "mjx-compose-learn/1"
 
 def default_sampler_config() -> SamplerConfig:
     """The perturbation of a hand-over state: short and mild, so that the samples stay
-    near the states the chain meets (the nominal-state default pushes for 0.3 s)."""
-    return SamplerConfig(perturb_seconds=0.1, min_force=0.0, max_force=150.0,
-                         max_target_offset=0.1)
+    near the states the chain meets (the nominal-state default pushes for 0.3 s), and of a
+    random length from none to 0.1 s: the servos damp the joint velocities a state was
+    captured with, and a hand-over happens mid-motion."""
+    return SamplerConfig(perturb_seconds=0.1, min_perturb_seconds=0.0, min_force=0.0,
+                         max_force=150.0, max_target_offset=0.1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +56,7 @@ class LearnSettings:
     n: int = 2048  # samples per controller per round
     seed: int = 0  # sampler seed of round 1 (round R: seed + R - 1)
     kernel: str = "rbf"
-    C: float = 1.0
+    C: float = 10.0
     target_precision: float = 0.98
     sampler: dict = dataclasses.field(default_factory=lambda: default_sampler_config().to_dict())
 
@@ -150,13 +153,15 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, progr
     for k, name in enumerate(settings.controllers, 1):
         controller = make_controller(settings.model, name)
         row = rows[name]
-        chosen = _start_set(model, controller, starts.get(name), settings.seed)
+        chosen = _start_set(model, controller, starts, settings.seed + r - 1)
         if chosen is None:
             raise UserError(f"round {r}: no hand-overs to {name} and it has no nominal state; "
                             f"nothing to sample it from (more --runs)")
         row["harvested_states"] += 0 if name not in starts else starts[name].count
         say(f"round {r}/{settings.rounds} [{k}/{len(settings.controllers)}] {name}: "
-            f"{settings.n} samples from {chosen.count} start states")
+            f"{settings.n} samples from " + ", ".join(
+                f"{count} {group}" for group, count in chosen.source["states"].items())
+            + " states")
         began = time.perf_counter()
         sample_job.run(settings.model, name, settings.n, settings.seed + r - 1,
                        folder / "data" / name, config, progress=progress, starts=chosen)
@@ -173,29 +178,42 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, progr
                    train_s=result["train_seconds"])
 
 
-def _start_set(model, controller, harvested: StartSet | None, seed: int) -> StartSet | None:
-    """The round's harvested states of `controller` (thinned to fit one program, in an
-    order shuffled by `seed`, so that fewer samples than states still spread over every
-    run) and its nominal state, where it has one, as a quarter of the set: a controller
-    the chain rarely hands over to is still sampled where the paper samples it."""
+# Shares of a controller's start set: its own hand-over states, the other controllers'
+# (where the supervisor also asks it, and where it mostly fails), its nominal state.
+START_SHARES = {"own": 0.5, "others": 0.25, "nominal": 0.25}
+
+
+def _start_set(model, controller, harvested: dict, seed: int) -> StartSet | None:
+    """`START_CAPACITY` start states for `controller`: its own hand-over states of the
+    round, the other controllers', and its nominal state, in `START_SHARES` (renormalized
+    over the groups it has), each group's states cycled to fill its share, in an order
+    shuffled by `seed` so that any number of samples keeps the shares."""
     import numpy as np
 
-    nominal = None
+    groups = {}
+    own = harvested.get(controller.name)
+    if own is not None:
+        groups["own"] = own
+    others = [s for name, s in sorted(harvested.items()) if name != controller.name]
+    if others:
+        groups["others"] = functools.reduce(StartSet.joined, others)
     if controller.nominal_state(model) is not None:
-        nominal = StartSet.nominal(model, controller)
-    if harvested is None:
-        return nominal
-    harvested = harvested.capped(START_CAPACITY * 3 // 4)
-    order = np.random.default_rng(seed).permutation(harvested.count)
-    harvested = harvested._replace(qpos=harvested.qpos[order], qvel=harvested.qvel[order])
-    if nominal is None:
-        return harvested
-    copies = max(1, -(-harvested.count // 3))
-    repeated = nominal._replace(qpos=np.repeat(nominal.qpos, copies, axis=0),
-                                qvel=np.repeat(nominal.qvel, copies, axis=0))
-    mixed = repeated.joined(harvested)
-    order = np.random.default_rng(seed + 1).permutation(mixed.count)
-    return mixed._replace(qpos=mixed.qpos[order], qvel=mixed.qvel[order])
+        groups["nominal"] = StartSet.nominal(model, controller)
+    if not groups or set(groups) == {"others"}:
+        return None
+    total = sum(START_SHARES[g] for g in groups)
+    rng = np.random.default_rng(seed)
+    qpos, qvel, counts = [], [], {}
+    for name, group in groups.items():
+        rows = int(round(START_CAPACITY * START_SHARES[name] / total))
+        pick = np.resize(rng.permutation(group.count), rows)
+        qpos.append(group.qpos[pick])
+        qvel.append(group.qvel[pick])
+        counts[name] = int(group.count)
+    order = rng.permutation(sum(len(q) for q in qpos))[:START_CAPACITY]
+    return StartSet(np.concatenate(qpos)[order], np.concatenate(qvel)[order], model.name,
+                    {"kind": "learn", "controller": controller.name, "states": counts,
+                     "shares": {g: START_SHARES[g] / total for g in groups}})
 
 
 def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say) -> dict:
