@@ -4,8 +4,7 @@ states the supervisor hands over in) of one controller. Writes
 benchmarks/results/boundary.json.
 
     mjx-compose learn --model planar --out runs/planar-learned
-    python benchmarks/boundary.py --starts runs/planar-learned/round-1/starts/balance.npz \
-        --controller balance
+    python benchmarks/boundary.py --starts runs/planar-learned/round-1/starts --controller fall
 
 Both schemes start from the same start set (harvested hand-over states and the nominal
 state, as `learn` builds it) with `learn`'s perturbation; the held-out uniform samples and
@@ -56,7 +55,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--controller", default="balance")
     parser.add_argument("--starts", type=pathlib.Path, required=True,
-                        help="the harvested start set (`learn`'s round-1/starts/NAME.npz)")
+                        help="a folder of harvested start sets (`learn`'s round-1/starts)")
     parser.add_argument("--budgets", default="256,512,1024,2048")
     parser.add_argument("--test", type=int, default=2048, help="held-out uniform samples")
     parser.add_argument("--eval-runs", type=int, default=100)
@@ -67,7 +66,8 @@ def main() -> None:
     model = load_model("planar")
     controller = make_controller("planar", args.controller)
     budgets = sorted(int(b) for b in args.budgets.split(","))
-    starts = learn_job._start_set(model, controller, load_starts(args.starts, model), 0)
+    harvested = {path.stem: load_starts(path, model) for path in sorted(args.starts.glob("*.npz"))}
+    starts = learn_job._start_set(model, controller, harvested, 0)
     config = learn_job.default_sampler_config()
     test = boundary.label(model, controller, TEST_OFFSET + np.arange(args.test), config,
                           args.seed, starts)

@@ -129,6 +129,25 @@ LEARN_HEAD = ["| controller | samples | base rate | held-out precision / recall 
               "| --- | --- | --- | --- | --- | --- | --- |"]
 
 
+def boundary_rows() -> tuple[list[str], dict | None]:
+    env = _read("boundary")
+    if env is None:
+        return [], None
+    rows = []
+    for row in env["results"]["curve"]:
+        u, b = row["uniform"], row["boundary"]
+        rows.append(f"| {row['labelled']} | {u['held_out']['accuracy']:.3f} | "
+                    f"{b['held_out']['accuracy']:.3f} | {u['on_chain']['recall']:.3f} | "
+                    f"{b['on_chain']['recall']:.3f} | {u['on_chain']['accuracy']:.3f} | "
+                    f"{b['on_chain']['accuracy']:.3f} |")
+    return rows, env
+
+
+BOUNDARY_HEAD = ["| labelled samples | held-out accuracy, uniform | boundary-focused "
+                 "| on-chain recall, uniform | boundary-focused | on-chain accuracy, uniform "
+                 "| boundary-focused |", "| --- | --- | --- | --- | --- | --- | --- |"]
+
+
 def _handover_caption(env: dict, chain: str) -> str:
     r = env["results"][chain]
     return (f"{r['runs']} push-recovery runs on seeds {r['seeds'][0]}-{r['seeds'][1]} (no "
@@ -159,16 +178,20 @@ def readme_block() -> str:
                    f"{hand_env['machine']['cores']} cores) on "
                    + _handover_caption(hand_env, "manual")[0].lower()
                    + _handover_caption(hand_env, "manual")[1:], "", *HANDOVER_HEAD, *hand, ""]
-    lines = [BEGIN, "", *learned, "Push recovery (planar robot, 100 random 0.2 s pushes per band: small "
+    runs = 100
+    if sup_env is not None:
+        runs = next(iter(sup_env["results"]["manual"]["bands"].values()))["runs"]
+    lines = [BEGIN, "", *learned, f"Push recovery (planar robot, {runs} random 0.2 s pushes per band: small "
              "40-120 N, medium 120-250 N, large 250-450 N; recovered = balance active with its "
-             "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning looked at:",
+             "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning, "
+             "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
              "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
              *SAMPLER_HEAD, *samp, "",
              "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
              "(largest size per kernel):", "", *SVM_HEAD,
              *_largest_per_kernel(svm), "",
-             "Regenerate: `python benchmarks/supervisor.py --first-seed 2000 --out "
+             "Regenerate: `python benchmarks/supervisor.py --runs 300 --first-seed 2000 --out "
              "benchmarks/results/supervisor_2000.json --preconditions "
              "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
              "runs/planar-learned`, "
@@ -191,8 +214,8 @@ def results_page() -> str:
            "section names the command that produced its file and the machine it ran on. Read "
            "speeds as ratios against the peer run in the same script on the same machine.", ""]
     for name, title in (("supervisor", "Push recovery, the benchmark's pushes (seeds 0-99)"),
-                        ("supervisor_2000", "Push recovery, pushes no tuning looked at "
-                                            "(seeds 2000-2099)")):
+                        ("supervisor_2000", "Push recovery, pushes no tuning, harvest or "
+                                            "training looked at")):
         rows, env = supervisor_rows(name)
         if env is None:
             continue
@@ -216,6 +239,19 @@ def results_page() -> str:
             rows, _ = handover_rows(chain)
             if rows:
                 out += [_handover_caption(env, chain), "", *HANDOVER_HEAD, *rows, ""]
+    rows, env = boundary_rows()
+    if env is not None:
+        r = env["results"]
+        out += ["## Boundary-focused sampling against uniform perturbation", "",
+                f"`{env.get('command', 'python benchmarks/boundary.py')}` ({_machine(env)})", "",
+                f"{r['controller']}, from `learn`'s start set; held-out: {r['test_samples']} "
+                f"uniform samples (base rate {r['test_base_rate']:.2f}); on-chain: "
+                f"{r['on_chain_states']} hand-over states of seeds {r['eval_seeds'][0]}-"
+                f"{r['eval_seeds'][1]} (base rate {r['on_chain_base_rate']:.2f}); the SVM's "
+                f"margin at 0. Boundary-focused: 256 uniform samples, then rounds of 256 "
+                f"chosen from 2,048 screened candidates ({r['screened']:,} screened in all; "
+                f"uniform {r['uniform_s']:.0f} s, boundary-focused {r['boundary_s']:.0f} s).", "",
+                *BOUNDARY_HEAD, *rows, ""]
     rows, env = sampler_rows()
     if env is not None:
         out += ["## Sampler: MJX against MuJoCo C", "",

@@ -78,21 +78,40 @@ def _load(path):
     return x, y, meta
 
 
+# A threshold chosen on a subset of the held-out samples needs this many of each class.
+MIN_THRESHOLD_CLASS = 5
+
+
 def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_weight=None,
-          target_precision=0.98, seed=0, solver="auto", min_recall=MIN_RECALL) -> dict:
+          target_precision=0.98, seed=0, solver="auto", min_recall=MIN_RECALL,
+          threshold_on=None) -> dict:
+    """Fits and saves a learned pre-condition. `threshold_on`: a boolean per sample of
+    `data` (in load order); the threshold is then chosen on the held-out samples it marks
+    (those the pre-condition will be asked about), where they hold at least
+    `MIN_THRESHOLD_CLASS` of each class, else on every held-out sample."""
     x, y, meta = _load(data)
-    (x_fit, y_fit), (x_val, y_val), _ = _split(x, y, seed, with_test=False)
+    _split(x, y, seed, with_test=False)  # its checks: two classes, enough of each
+    fit_rows, val_rows = train_test_split(np.arange(len(y)), test_size=0.25,
+                                          random_state=seed, stratify=y)
+    x_fit, y_fit, x_val, y_val = x[fit_rows], y[fit_rows], x[val_rows], y[val_rows]
     mean, scale = _scaling(x_fit)
     clf = make_classifier(backend, kernel, C, gamma, class_weight, solver)
     start = time.perf_counter()
     clf.fit((x_fit - mean) / scale, y_fit)
     seconds = time.perf_counter() - start
     val_scores = clf.decision_function((x_val - mean) / scale)
-    threshold = metrics.choose_threshold(val_scores, y_val, target_precision, min_recall)
+    chosen, on = np.ones(len(y_val), bool), "every held-out sample"
+    if threshold_on is not None:
+        marked = np.asarray(threshold_on, bool)[val_rows]
+        if min(np.sum(y_val[marked] > 0), np.sum(y_val[marked] < 0)) >= MIN_THRESHOLD_CLASS:
+            chosen, on = marked, f"{int(marked.sum())} marked held-out samples"
+    threshold = metrics.choose_threshold(val_scores[chosen], y_val[chosen], target_precision,
+                                         min_recall)
     at_threshold = metrics.report(val_scores, y_val, threshold)
     info = {"backend": backend, "train_seconds": round(seconds, 3), "n_train": int(len(x_fit)),
             "n_validation": int(len(x_val)), "target_precision": target_precision,
-            "min_recall": min_recall, "validation": at_threshold,
+            "min_recall": min_recall, "validation": at_threshold, "threshold_on": on,
+            "validation_marked": metrics.report(val_scores[chosen], y_val[chosen], threshold),
             "dataset": [str(d) for d in data] if isinstance(data, (list, tuple)) else str(data),
             "n_samples": int(len(y)), "base_rate": round(float(np.mean(y > 0)), 4),
             "C": C, "gamma": str(gamma)}

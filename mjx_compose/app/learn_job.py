@@ -28,6 +28,8 @@ import pathlib
 import shutil
 import time
 
+import numpy as np
+
 from mjx_compose.errors import UserError
 from mjx_compose.model import load_model
 from mjx_compose.sampler import SamplerConfig
@@ -125,23 +127,30 @@ def run(settings: LearnSettings, out, overwrite: bool = False, progress: bool = 
         start = time.perf_counter()
         rows = {c: {"controller": c, "sample_s": 0.0, "harvested_states": 0}
                 for c in settings.controllers}
+        own_groups = {c: [] for c in settings.controllers}  # per round: each start's group
         for r in range(1, settings.rounds + 1):
-            _round(settings, out, r, rows, progress, say)
+            _round(settings, out, r, rows, own_groups, progress, say)
         final = out / "preconditions"
         last = out / f"round-{settings.rounds}" / "preconditions"
         if final.exists():
             shutil.rmtree(final)
         shutil.copytree(last, final)
+        harvest_s = sum(json.loads((out / f"round-{r}" / "harvest.json").read_text()).get(
+            "wall_s", 0.0) for r in range(1, settings.rounds + 1))
         report = {"format": FORMAT, "model": settings.model, "out": str(out),
                   "preconditions": str(final), "settings": settings.to_dict(),
                   "wall_s": round(time.perf_counter() - start, 1),
+                  # The whole job's work, whichever runs did it (a resumed run redoes little):
+                  "harvest_s": round(harvest_s, 1), "total_s": round(harvest_s + sum(
+                      r["sample_s"] + r["train_s"] for r in rows.values()), 1),
                   "controllers": list(rows.values())}
         (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
         (out / "report.md").write_text(report_table(report) + "\n")
         return report
 
 
-def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, progress, say):
+def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_groups: dict,
+           progress, say):
     from controllers import make_controller
     from learning import train
     from mjx_compose.app import sample_job
@@ -153,7 +162,7 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, progr
     for k, name in enumerate(settings.controllers, 1):
         controller = make_controller(settings.model, name)
         row = rows[name]
-        chosen = _start_set(model, controller, starts, settings.seed + r - 1)
+        chosen, groups = _start_rows(model, controller, starts, settings.seed + r - 1)
         if chosen is None:
             raise UserError(f"round {r}: no hand-overs to {name} and it has no nominal state; "
                             f"nothing to sample it from (more --runs)")
@@ -162,18 +171,24 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, progr
             f"{settings.n} samples from " + ", ".join(
                 f"{count} {group}" for group, count in chosen.source["states"].items())
             + " states")
-        began = time.perf_counter()
         sample_job.run(settings.model, name, settings.n, settings.seed + r - 1,
                        folder / "data" / name, config, progress=progress, starts=chosen)
-        row["sample_s"] = round(row["sample_s"] + time.perf_counter() - began, 1)
+        meta = json.loads((folder / "data" / name / "meta.json").read_text())
+        row["sample_s"] = round(row["sample_s"] + meta.get("wall_s", 0.0), 1)  # when sampled
+        own_groups[name].append(groups)
         data = [out / f"round-{q}" / "data" / name for q in range(1, r + 1)]
+        own = np.concatenate([_from_own_handover(path, tags)
+                              for path, tags in zip(data, own_groups[name])])
         result = train.train(data, folder / "preconditions" / name, kernel=settings.kernel,
                              C=settings.C, target_precision=settings.target_precision,
-                             seed=settings.seed)
+                             seed=settings.seed, threshold_on=own)
         row.update(samples=result["n_samples"], base_rate=result["base_rate"],
                    precision=result["validation"]["precision"],
                    recall=result["validation"]["recall"],
                    threshold=round(result["validation"]["threshold"], 4),
+                   threshold_on=result["threshold_on"],
+                   own_precision=result["validation_marked"]["precision"],
+                   own_recall=result["validation_marked"]["recall"],
                    n_validation=result["n_validation"], support_vectors=result["n_support"],
                    train_s=result["train_seconds"])
 
@@ -183,13 +198,29 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, progr
 START_SHARES = {"own": 0.5, "others": 0.25, "nominal": 0.25}
 
 
+def _from_own_handover(folder: pathlib.Path, tags) -> "np.ndarray":
+    """Per labelled sample of a `learn` dataset (in `dataset.load` order): whether it
+    started from one of its controller's own hand-over states."""
+    from mjx_compose import dataset
+    from mjx_compose.sampler import DIVERGED
+
+    meta = dataset.read_meta(folder)
+    shards = [dataset.read_shard(folder, i, len(meta["feature_names"]))
+              for i in range(meta["n_shards"])]
+    index = np.concatenate([b.index for b in shards])
+    kept = np.concatenate([b.outcome for b in shards]) != DIVERGED
+    return (tags[index % len(tags)] == "own")[kept]
+
+
 def _start_set(model, controller, harvested: dict, seed: int) -> StartSet | None:
-    """`START_CAPACITY` start states for `controller`: its own hand-over states of the
+    return _start_rows(model, controller, harvested, seed)[0]
+
+
+def _start_rows(model, controller, harvested: dict, seed: int):
+    """(start set, the group of each of its rows): `START_CAPACITY` start states for `controller`: its own hand-over states of the
     round, the other controllers', and its nominal state, in `START_SHARES` (renormalized
     over the groups it has), each group's states cycled to fill its share, in an order
     shuffled by `seed` so that any number of samples keeps the shares."""
-    import numpy as np
-
     groups = {}
     own = harvested.get(controller.name)
     if own is not None:
@@ -200,20 +231,22 @@ def _start_set(model, controller, harvested: dict, seed: int) -> StartSet | None
     if controller.nominal_state(model) is not None:
         groups["nominal"] = StartSet.nominal(model, controller)
     if not groups or set(groups) == {"others"}:
-        return None
+        return None, None
     total = sum(START_SHARES[g] for g in groups)
     rng = np.random.default_rng(seed)
-    qpos, qvel, counts = [], [], {}
+    qpos, qvel, tags, counts = [], [], [], {}
     for name, group in groups.items():
         rows = int(round(START_CAPACITY * START_SHARES[name] / total))
         pick = np.resize(rng.permutation(group.count), rows)
         qpos.append(group.qpos[pick])
         qvel.append(group.qvel[pick])
+        tags.append(np.full(rows, name))
         counts[name] = int(group.count)
     order = rng.permutation(sum(len(q) for q in qpos))[:START_CAPACITY]
-    return StartSet(np.concatenate(qpos)[order], np.concatenate(qvel)[order], model.name,
-                    {"kind": "learn", "controller": controller.name, "states": counts,
-                     "shares": {g: START_SHARES[g] / total for g in groups}})
+    starts = StartSet(np.concatenate(qpos)[order], np.concatenate(qvel)[order], model.name,
+                      {"kind": "learn", "controller": controller.name, "states": counts,
+                       "shares": {g: START_SHARES[g] / total for g in groups}})
+    return starts, np.concatenate(tags)[order]
 
 
 def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say) -> dict:
@@ -236,6 +269,7 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
 
         learned = load_preconditions(model, out / f"round-{r - 1}" / "preconditions",
                                      controller_names(settings.model))
+    began = time.perf_counter()
     say(f"round {r}/{settings.rounds}: harvesting hand-overs from {settings.runs} push-recovery "
         f"runs (seeds {seeds[0]}-{seeds[-1]}, "
         f"{'manual pre-conditions' if learned is None else 'learned pre-conditions only'})")
@@ -246,6 +280,7 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
     folder.mkdir(parents=True, exist_ok=True)
     summary.write_text(json.dumps({
         "runs": result.runs, "balanced": result.balanced, "handovers": result.handovers,
+        "wall_s": round(time.perf_counter() - began, 1),
         "controllers_with_states": sorted(result.starts),
         "states": {n: s.count for n, s in result.starts.items()}}, indent=2) + "\n")
     say(f"  {result.balanced}/{result.runs} runs ended balanced; hand-overs: "
@@ -254,10 +289,18 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
 
 
 def report_table(report: dict) -> str:
-    lines = ["| controller | samples | base rate | precision | recall | support vectors | "
-             "sampling s | training s |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    """Held-out: a quarter of each controller's samples; "own": those of them that started
+    from its own hand-over states, where the threshold is chosen when they are enough."""
+    def pr(p, r):
+        return "-" if p is None or p != p else f"{p:.3f} / {r:.3f}"
+
+    lines = ["| controller | samples | base rate | held-out precision / recall | own hand-over "
+             "starts | support vectors | sampling s | training s |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for row in report["controllers"]:
+        own = pr(row.get("own_precision"), row.get("own_recall")) \
+            if row.get("threshold_on", "").endswith("marked held-out samples") else "too few"
         lines.append(f"| {row['controller']} | {row['samples']} | {row['base_rate']:.2f} | "
-                     f"{row['precision']:.3f} | {row['recall']:.3f} | {row['support_vectors']} |"
-                     f" {row['sample_s']:.0f} | {row['train_s']:.1f} |")
+                     f"{pr(row['precision'], row['recall'])} | {own} | "
+                     f"{row['support_vectors']} | {row['sample_s']:.0f} | {row['train_s']:.1f} |")
     return "\n".join(lines)
