@@ -151,7 +151,8 @@ BOUNDARY_HEAD = ["| labelled samples | held-out accuracy, uniform | boundary-foc
 def _handover_caption(env: dict, chain: str) -> str:
     r = env["results"][chain]
     return (f"{r['runs']} push-recovery runs on seeds {r['seeds'][0]}-{r['seeds'][1]} (no "
-            f"harvest or training used them), a supervisor on {chain} pre-conditions; the "
+            f"harvest or training used them; one of `learn`'s settings was chosen after seeing "
+            f"them, docs/tuning.md), a supervisor on {chain} pre-conditions; the "
             f"states at every hand-over and 50/100/200 ms either side, each labelled by "
             f"running that controller alone:")
 
