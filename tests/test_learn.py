@@ -260,6 +260,10 @@ def test_boundary_focused_samples_land_nearer_the_boundary_than_uniform_ones(pla
                                            batch=64, pool=4)
     uniform = boundary.uniform(planar, balance, 192, CONFIG, 5, starts)
     assert len(focused.y) >= 180 and focused.screened == 2 * 4 * 64
-    chosen = focused.y[len(focused.y) - 128:]  # the two rounds picked by the fit
-    # Uniform starts mostly succeed; those the fit is least sure of are far more mixed.
-    assert abs(np.mean(chosen > 0) - 0.5) < abs(np.mean(uniform.y > 0) - 0.5)
+    np.testing.assert_array_equal(focused.x[:64], uniform.x[:64])  # the same first samples
+    # The fit on those first samples (the one that chose the next round) is far less sure
+    # of the samples labelled next than of uniform ones: what was labelled is what it chose.
+    decision = boundary.fit(focused.x[:64], focused.y[:64])
+    chosen = np.abs(decision(focused.x[64:128]))
+    others = np.abs(decision(uniform.x[64:192]))
+    assert np.median(chosen) < 0.5 * np.median(others)
