@@ -26,13 +26,17 @@ BACKENDS = ("jax", "sklearn")
 MIN_RECALL = 0.5
 
 
-def _split(x, y, seed: int, with_test: bool):
+def _check_classes(y) -> None:
     if len(np.unique(y)) < 2:
         raise UserError("the dataset holds a single class; a classifier needs successes and "
                         "failures (widen the sampler's bounds)")
     counts = np.bincount((y > 0).astype(int), minlength=2)
     if counts.min() < 5:
         raise UserError(f"too few samples of one class ({counts.min()}) to split for training")
+
+
+def _split(x, y, seed: int, with_test: bool):
+    _check_classes(y)
     if not with_test:
         x_fit, x_val, y_fit, y_val = train_test_split(x, y, test_size=0.25, random_state=seed,
                                                       stratify=y)
@@ -90,7 +94,7 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
     (those the pre-condition will be asked about), where they hold at least
     `MIN_THRESHOLD_CLASS` of each class, else on every held-out sample."""
     x, y, meta = _load(data)
-    _split(x, y, seed, with_test=False)  # its checks: two classes, enough of each
+    _check_classes(y)
     fit_rows, val_rows = train_test_split(np.arange(len(y)), test_size=0.25,
                                           random_state=seed, stratify=y)
     x_fit, y_fit, x_val, y_val = x[fit_rows], y[fit_rows], x[val_rows], y[val_rows]

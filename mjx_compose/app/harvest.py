@@ -72,8 +72,8 @@ def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = 
     if bar is not None:
         bar.close()
     return _assemble(model_name, collected, handovers, len(seeds), balanced, {
-        "kind": "harvest", "scenario": "push-recovery", "seeds": [int(s) for s in seeds][:1]
-        + [int(s) for s in seeds][-1:], "runs": len(seeds), "offsets_s": list(map(float, offsets)),
+        "kind": "harvest", "scenario": "push-recovery", "seeds": [int(seeds[0]), int(seeds[-1])],
+        "runs": len(seeds), "offsets_s": list(map(float, offsets)),
         "preconditions": "manual" if not preconditions else "learned",
         "outside_data": outside_data})
 
