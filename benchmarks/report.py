@@ -62,6 +62,36 @@ def supervisor_rows(name: str) -> tuple[list[str], dict | None]:
     return rows, env
 
 
+WALK_HEAD = ["| push while walking | seeds | walked 10 m without a fall % | then stopped balanced % "
+             "| ended balanced % | speed m/s (min-max) |", "| --- | --- | --- | --- | --- | --- |"]
+
+
+def walk_rows() -> tuple[list[str], dict | None]:
+    env = _read("walk")
+    if env is None:
+        return [], None
+    r = env["results"]
+    rows = []
+    for label, b in [("none", r["flat"]), *r["pushed"].items()]:
+        pushed = label if b["push_range_n"] is None else (
+            f"{label} ({b['push_range_n'][0]:.0f}-{b['push_range_n'][1]:.0f} N)")
+        speed = b["speed_mps"]
+        rows.append(f"| {pushed} | {b['seeds'][0]}-{b['seeds'][1]} "
+                    f"| {_pct(b['walked_without_fall_fraction'])} "
+                    f"| {_pct(b['walked_and_stopped_balanced_fraction'])} "
+                    f"| {_pct(b['ended_balanced_fraction'])} "
+                    f"| {speed['mean']:.2f} ({speed['min']:.2f}-{speed['max']:.2f}) |")
+    return rows, env
+
+
+def _walk_caption(env: dict) -> str:
+    runs = env["results"]["flat"]["runs"]
+    return (f"Walk (planar robot, `mjx-compose run --scenario walk`: {runs} seeds, each a "
+            "start swaying up to 0.1 rad/s; walk asked for at 0.5 s, a stop once 10 m on; "
+            "pushed: one 0.2 s push at 2.5-6 s, forward or backward), on seeds no tuning "
+            "looked at:")
+
+
 def sampler_rows() -> tuple[list[str], dict | None]:
     env = _read("sampler")
     if env is None:
@@ -172,6 +202,8 @@ def readme_block() -> str:
     samp, samp_env = sampler_rows()
     svm, svm_env = svm_rows()
     hand, hand_env = handover_rows("manual")
+    walk_table, walk_env = walk_rows()
+    walk = [_walk_caption(walk_env), "", *WALK_HEAD, *walk_table, ""] if walk_table else []
     learned = []
     if hand:
         learned = ["Learned pre-conditions (`mjx-compose learn --model planar`, "
@@ -187,7 +219,7 @@ def readme_block() -> str:
              "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning, "
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
-             "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
+             *walk, "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
              *SAMPLER_HEAD, *samp, "",
              "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
              "(largest size per kernel):", "", *SVM_HEAD,
@@ -195,7 +227,7 @@ def readme_block() -> str:
              "Regenerate: `python benchmarks/supervisor.py --runs 300 --first-seed 2000 --out "
              "benchmarks/results/supervisor_2000.json --preconditions "
              "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
-             "runs/planar-learned`, "
+             "runs/planar-learned`, `python benchmarks/walk.py`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
@@ -229,6 +261,15 @@ def results_page() -> str:
                            f"MuJoCo C alone on the same run, real-time factor "
                            f"{r['mujoco_c_real_time_factor']}")
         out.append("")
+    rows, env = walk_rows()
+    if env is not None:
+        out += ["## Walk", "", f"`{env.get('command', 'python benchmarks/walk.py')}` "
+                f"({_machine(env)})", "", _walk_caption(env), "", *WALK_HEAD, *rows, ""]
+        bands = [("no push", env["results"]["flat"]), *env["results"]["pushed"].items()]
+        failures = [f"- {label}, seed {seed}: {chain}" for label, b in bands
+                    for seed, chain in b["failures"].items()]
+        if failures:
+            out += ["Runs that did not end balanced:", "", *failures[:12], ""]
     env = _read("handover")
     if env is not None:
         out += ["## Learned pre-conditions on the states the chain hands over in", "",

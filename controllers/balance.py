@@ -123,7 +123,7 @@ class BalanceController(Controller):
         return self._margin(sensors, self.config.expected_slack, feet_margin(self.model, sensors),
                             contacts.foot_l | contacts.foot_r) > 0.0
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         c = self.config
         return ((sensors.contacts.foot_l & sensors.contacts.foot_r)
                 & (upright_margin(sensors, c.max_tilt_deg) > 0.0)

@@ -113,7 +113,7 @@ class CrouchToStand(PoseController):
                         upright_margin(sensors, c.max_tilt_deg),
                         (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed)
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         return (both_feet_down(sensors) & (sensors.pelvis_pos[2] > self.config.stand_height)
                 & (upright_margin(sensors, 15.0) > 0) & (sensors.com_margin > 0.01)
                 & (jnp.linalg.norm(sensors.com_vel) < 0.15))

@@ -124,7 +124,7 @@ class DoubleStanceToCrouch(Controller):
                         (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed,
                         (within_feet + 0.05) / 0.05, (c.max_outside - outside) / 0.05)
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         c = self.config
         left, right = self.legs.sensed_ankles_x(sensors)
         h = sensors.pelvis_pos[2]

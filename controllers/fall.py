@@ -163,7 +163,7 @@ class Fall(Controller):
         c = sensors.contacts
         return c.hand_l | c.hand_r | c.knee_l | c.knee_r | c.pelvis | c.torso | c.head
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         c = self.config
         # Backward falls are over once lying face up: pelvis (its x axis is `facing`) and
         # trunk both within `lie_angle_deg` of it; sitting folded forward is not over.

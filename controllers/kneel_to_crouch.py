@@ -95,7 +95,7 @@ class KneelToCrouch(PoseController):
     def pre(self, sensors, state):
         return sign_margin(kneeling(sensors))
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         return squatting(sensors, self.config.min_squat_height, self.config.settled_speed)
 
     def adjust(self, command, sensors, state, memory):

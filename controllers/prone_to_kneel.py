@@ -80,7 +80,7 @@ class ProneToKneel(PoseController):
         c = self.config
         return lying_margin(sensors, True, c.max_face_angle_deg, c.max_height, c.max_speed)
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         return kneeling(sensors)
 
     def expected(self, sensors, state, memory):

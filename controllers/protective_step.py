@@ -161,7 +161,7 @@ class ProtectiveStep(Controller):
                         (limit - outside) / 0.05,
                         (c.max_reach - nearest) / 0.1)
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         # Caught: standing still on both feet, together or apart, the trunk settled.
         c = self.config
         return (both_feet_down(sensors) & (sensors.com_margin > 0.01)

@@ -13,6 +13,7 @@ from controllers.kneel_to_crouch import KneelToCrouch
 from controllers.prone_to_kneel import ProneToKneel
 from controllers.protective_step import ProtectiveStep
 from controllers.supine_to_kneel import SupineToKneel
+from controllers.walk import Walk
 from mjx_compose.errors import UserError, unknown_name
 from mjx_compose.model import MODEL_NAMES, Model, load_model
 
@@ -21,7 +22,7 @@ REGISTRY: dict[str, dict[str, type]] = {
                "crouch-to-stand": CrouchToStand, "prone-to-kneel": ProneToKneel,
                "kneel-to-crouch": KneelToCrouch, "fall": Fall,
                "supine-to-kneel": SupineToKneel, "protective-step": ProtectiveStep,
-               "double-stance-to-crouch": DoubleStanceToCrouch},
+               "double-stance-to-crouch": DoubleStanceToCrouch, "walk": Walk},
     "skeleton": {"default": DefaultController, "balance": BalanceController},
 }
 
@@ -39,6 +40,12 @@ def _make(model_name: str, name: str):
         raise UserError(f"unknown controller {name!r} for model {model_name!r}; known: "
                         f"{', '.join(sorted(known))}")
     return known[name](load_model(model_name))
+
+
+def automatic_names(model_name: str) -> list[str]:
+    """The controllers that bid on their own (not `voluntary`: those act on command)."""
+    return [n for n in controller_names(model_name)
+            if not REGISTRY[model_name][n].voluntary]
 
 
 def make_controller(model: str | Model, name: str):

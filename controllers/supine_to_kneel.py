@@ -75,7 +75,7 @@ class SupineToKneel(PoseController):
         c = self.config
         return lying_margin(sensors, False, c.max_face_angle_deg, c.max_height, c.max_speed)
 
-    def post(self, sensors, state):
+    def post(self, sensors, state, memory=None):
         return kneeling(sensors)
 
     def expected(self, sensors, state, memory):

@@ -5,9 +5,10 @@ A controller is one object that runs unchanged inside the batched sampler (under
 functions of arrays; `memory` is a fixed-shape pytree it owns (FSM phase, timers).
 
     margin = ctrl.pre(sensors, state)            # > 0: pre-conditions hold
-    done = ctrl.post(sensors, state)             # post-conditions hold
+    done = ctrl.post(sensors, state, memory)     # post-conditions hold
     ok = ctrl.expected(sensors, state, memory)   # False: failing
     command, memory = ctrl.act(sensors, state, memory, t)   # t: seconds since activation
+    memory = ctrl.stop(memory)                   # on the `stop` command; None: cannot stop
 
 The pose-machine helper (`controllers.fsm`) and the margin helpers (`controllers.margins`)
 that the repertoire shares live with the controllers.
@@ -53,7 +54,10 @@ class Controller:
     def pre(self, sensors: Sensors, state: State) -> jax.Array:
         raise NotImplementedError
 
-    def post(self, sensors: Sensors, state: State) -> jax.Array:
+    def post(self, sensors: Sensors, state: State, memory=None) -> jax.Array:
+        """`memory` is the memory after this step's `act`; most post-conditions are a
+        state alone, but a controller that starts where it ends (walk: standing) needs it
+        to say it has finished."""
         return jnp.asarray(False)
 
     def expected(self, sensors: Sensors, state: State, memory) -> jax.Array:
@@ -61,6 +65,11 @@ class Controller:
 
     def act(self, sensors: Sensors, state: State, memory, t) -> tuple[Command, object]:
         raise NotImplementedError
+
+    def stop(self, memory):
+        """The memory that makes the controller come to a stop (the `stop` command), or
+        None: it cannot be stopped on command."""
+        return None
 
     def nominal_state(self, model: Model | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """(qpos, qvel) the sampler perturbs; None when the controller has none."""

@@ -78,7 +78,7 @@ def simulate(model: Model, controller: Controller, qpos, qvel, steps: int,
         new_data, memory, obs = controller_step(model, controller, data, memory, t, push)
         state = physics.state_of(data)
         record = Trace(t, obs.com_pos, obs.com_vel, obs.up,
-                       controller.pre(obs, state), controller.post(obs, state),
+                       controller.pre(obs, state), controller.post(obs, state, memory),
                        controller.expected(obs, state, memory),
                        physics.is_finite(new_data), data.qpos)
         return (new_data, memory), record

@@ -222,7 +222,7 @@ class Sampler:
         new_data = physics.control_step(model, data, command, force)
 
         in_control = ~perturbing
-        settled = jnp.where(in_control & ctrl.post(obs, state), lane.settled + 1, 0)
+        settled = jnp.where(in_control & ctrl.post(obs, state, new_memory), lane.settled + 1, 0)
         failed = in_control & ~ctrl.expected(obs, state, new_memory)
         control_steps = lane.step + 1 - lane.perturb_steps
         outcome = jnp.select(

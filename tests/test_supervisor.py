@@ -225,9 +225,13 @@ def repertoire(planar):
 @pytest.mark.parametrize("name", [n for n in REGISTRY["planar"] if n != "default"])
 def test_each_controller_reaches_its_post_conditions_from_its_nominal_state(
         planar, repertoire, name):
-    repertoire.reset(*make_controller(planar, name).nominal_state(planar), only=name)
+    """A controller that goes on until stopped (walk) is asked to stop after 1 s."""
+    controller = make_controller(planar, name)
+    stops = controller.stop(controller.init_memory()) is not None
+    repertoire.reset(*controller.nominal_state(planar), only=name,
+                     commands=[UserCommand(1.0, "stop")] if stops else ())
     reached = False
-    for _ in range(int(4.0 / planar.dt)):
+    for _ in range(int((6.0 if stops else 4.0) / planar.dt)):
         out = repertoire._call(repertoire.active, False)
         reached |= out.done
         assert out.ok or reached, f"{name} failed before reaching its post-conditions"

@@ -148,7 +148,7 @@ class RunLogger:
     def log_events(self, events) -> None:
         for event in events[self._events_logged:]:
             self.rec.set_time(TIMELINE, duration=event.time)
-            level = "WARN" if event.kind in ("guard", "diverged", "request-expired") else "INFO"
+            level = "WARN" if event.kind in ("guard", "diverged", "refused") else "INFO"
             self.rec.log("supervisor/events", rr.TextLog(f"[{event.kind}] {event.text}",
                                                          level=level))
         self._events_logged = len(events)

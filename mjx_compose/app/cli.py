@@ -51,6 +51,7 @@ def cmd_run(args) -> int:
     args.seconds = 4.0 if args.seconds is None else args.seconds
     args.push_force = 0.0 if args.push_force is None else args.push_force
     args.push_direction = 0.0 if args.push_direction is None else args.push_direction
+    args.push_start = 0.5 if args.push_start is None else args.push_start
     result = single.run_controller(args.model, args.controller, args.seconds,
                                    args.push_force, args.push_direction, args.push_start,
                                    args.push_duration)
@@ -75,10 +76,11 @@ def _run_scenario(args) -> int:
         raise UserError("--learned-only needs --preconditions FOLDER (`mjx-compose learn` "
                         "writes one)")
     result, _ = scenarios.run_scenario(
-        args.model, args.scenario, args.seed, 10.0 if args.seconds is None else args.seconds,
+        args.model, args.scenario, args.seed, args.seconds,
         commands, args.preconditions, args.push_force, args.push_direction, args.push_band,
         args.rrd, progress=not args.json, push_start=args.push_start,
-        push_duration=args.push_duration, learned_only=args.learned_only)
+        push_duration=args.push_duration, learned_only=args.learned_only,
+        walk_distance=args.walk_distance)
     _emit(args, result, scenarios.describe(result))
     return 0
 
@@ -339,10 +341,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=checks.seed, default=0,
                    help="scenario seed (draws the random push)")
     p.add_argument("--seconds", type=checks.positive,
-                   help="simulated seconds (default: 10 for a scenario, 4 for one controller)")
+                   help="simulated seconds (default: 10 for a scenario, walk: long enough "
+                   "for --walk-distance at 0.5 m/s and a stop; 4 for one controller)")
     p.add_argument("--command", action="append", metavar="TIME:CONTROLLER",
-                   help="a user command at TIME seconds, e.g. 1.5:protective-step "
-                   "(repeatable): the controller's priority is raised and a bid starts")
+                   help="a user command at TIME seconds, e.g. 1.5:walk (repeatable): the "
+                   "controller's priority is raised and a bid starts; TIME:stop asks the "
+                   "active controller to stop (walk does)")
+    p.add_argument("--walk-distance", type=checks.positive, default=10.0,
+                   help="walk: metres to walk before the scenario asks for a stop")
     p.add_argument("--preconditions", default="manual",
                    help="'manual', or a folder of learned pre-conditions (one per sub-folder, "
                    "as `mjx-compose train` writes them)")
@@ -351,15 +357,16 @@ def build_parser() -> argparse.ArgumentParser:
                    "learned margin alone; outside its training data it is not eligible (no "
                    "manual pre-condition is consulted)")
     p.add_argument("--rrd", help="save a Rerun recording of the run to this file")
-    p.add_argument("--push-band", help=f"push-recovery: draw the push from one band "
-                   f"({names['bands']}; default: all)")
+    p.add_argument("--push-band", help=f"push-recovery, walk: draw the push from one band "
+                   f"({names['bands']}; default: all; walk: no push unless a band or force "
+                   f"is given)")
     p.add_argument("--push-force", type=checks.non_negative,
                    help="N on the pelvis (default: a scenario draws it, one controller 0)")
     p.add_argument("--push-direction", type=checks.finite,
                    help="degrees in the ground plane, 0 = forward (+x), 90 = left "
                    "(default: a scenario draws it, one controller 0)")
-    p.add_argument("--push-start", type=checks.non_negative, default=0.5,
-                   help="s after the start")
+    p.add_argument("--push-start", type=checks.non_negative,
+                   help="s after the start (default 0.5; walk: the seed draws it, 2.5-6 s)")
     p.add_argument("--push-duration", type=checks.non_negative, default=0.2, help="s")
     p.add_argument("--json", action="store_true", help=json_help)
     p.set_defaults(func=cmd_run)

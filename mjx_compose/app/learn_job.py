@@ -68,10 +68,12 @@ class LearnSettings:
 
 
 def learnable(model_name: str) -> list[str]:
-    """Every controller but `default` (which takes the figure when nobody else may)."""
-    from controllers.registry import controller_names
+    """Every controller that bids on its own but `default` (which takes the figure when
+    nobody else may): push recovery hands the figure over to these. A voluntary controller
+    (walk) is handed the figure on command, in scenarios this job does not harvest."""
+    from controllers.registry import automatic_names
 
-    return [n for n in controller_names(model_name) if n != "default"]
+    return [n for n in automatic_names(model_name) if n != "default"]
 
 
 def check_settings(settings: LearnSettings) -> None:

@@ -5,7 +5,12 @@
                  backward on the planar robot, any horizontal direction on the skeleton),
                  or the given force and direction;
   getup-prone    lying face down at rest;
-  getup-supine   lying face up at rest.
+  getup-supine   lying face up at rest;
+  walk           standing and balanced (the seed varies the start: a small forward or
+                 backward sway), the user asks for `walk` at `WALK_COMMAND` s and, once the
+                 figure has walked `walk_distance` m, for a stop; with a push force or band,
+                 one push (the seed draws its time, `WALK_PUSH_WINDOW`, and direction) while
+                 it walks.
 Every scenario runs the model's whole registered repertoire under the supervisor and
 reports the chain of active controllers and whether the figure ended upright and balanced.
 """
@@ -24,9 +29,14 @@ from mjx_compose.errors import UserError, unknown_name
 from mjx_compose.model import Model, load_model
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
-SCENARIOS = ("push-recovery", "getup-prone", "getup-supine")
+SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "walk")
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
+WALK_COMMAND = 0.5  # s
+WALK_DISTANCE = 10.0  # m
+WALK_PUSH_WINDOW = (2.5, 6.0)  # s: when a push during the walk may come
+# The walk scenario's default length: the distance at this slow a pace, and time to stop.
+WALK_SLOWEST_PACE, WALK_STOP_SECONDS = 0.5, 5.0  # m/s, s
 # A run holds at most twice this many simulated seconds of its record in memory; older
 # steps go to the recording as the run goes, so a run of any length fits (about 4.5 KB a
 # step: 10 s hold 5,000 steps, 22 MB).
@@ -42,15 +52,68 @@ def random_push(model: Model, seed: int, band: str | None = None) -> tuple[float
     return force, direction
 
 
-def start_state(model: Model, scenario: str) -> tuple[np.ndarray, np.ndarray]:
+def start_state(model: Model, scenario: str, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     from controllers import poses
 
     if scenario == "push-recovery":
         return poses.standing_state(model)
+    if scenario == "walk":
+        return swaying_state(model, seed)
     if not model.planar:
         raise UserError(f"scenario {scenario!r} needs the planar robot's get-up repertoire; "
                         "the skeleton has balance and default only")
     return poses.lying_state(model, face_down=scenario == "getup-prone")
+
+
+def swaying_state(model: Model, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Standing at the equilibrium lean, swaying: the whole body turning about the ankles
+    at up to 0.1 rad/s (the COM moving up to about 0.1 m/s) forward or backward."""
+    from controllers import poses
+
+    qpos, qvel = poses.standing_state(model)
+    rate = float(np.random.default_rng([seed, 1]).uniform(-0.1, 0.1))
+    qvel = qvel.copy()
+    qvel[2] = rate  # pelvis pitch rate, the legs turning with it about the ankles
+    qvel[model.actuated_dofs[model.flexion_indices("ankle")]] = -rate
+    qvel[0] = rate * 0.96  # the pelvis, 0.96 m above the ankles, moves with the turn
+    return qpos, qvel
+
+
+def walk_distance_seconds(distance: float) -> float:
+    return WALK_COMMAND + distance / WALK_SLOWEST_PACE + WALK_STOP_SECONDS
+
+
+class WalkWatch:
+    """The walk scenario's own logic, after every step: asks for a stop once the COM is
+    `distance` m ahead of where the walk began, and measures the walk."""
+
+    def __init__(self, distance: float, walk_index: int, pelvis_body: int):
+        self.distance, self.walk, self.pelvis = distance, walk_index, pelvis_body
+        self.start = self.stop = None  # (time, COM x)
+        self.lowest_pelvis = math.inf
+
+    def __call__(self, supervisor: Supervisor) -> None:
+        d = supervisor.data
+        x = float(d.subtree_com[self.pelvis, 0])
+        self.lowest_pelvis = min(self.lowest_pelvis, float(d.xpos[self.pelvis, 2]))
+        if self.start is None and supervisor.active == self.walk:
+            self.start = (d.time, x)
+        if self.start is not None and self.stop is None and x - self.start[1] >= self.distance:
+            self.stop = (d.time, x)
+            supervisor.command(UserCommand(d.time, "stop"))
+
+    def summary(self) -> dict:
+        walked = self.start is not None and self.stop is not None
+        out = {"distance_m": self.distance, "reached": walked,
+               "fell": bool(self.lowest_pelvis < FALLEN_PELVIS_HEIGHT)}
+        if walked:
+            seconds = self.stop[0] - self.start[0]
+            out.update(walking_s=round(seconds, 3),
+                       speed_mps=round((self.stop[1] - self.start[1]) / seconds, 3))
+        return out
+
+
+FALLEN_PELVIS_HEIGHT = 0.6  # m: a pelvis this low has fallen (standing: 1.03, squat: 0.38)
 
 
 def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
@@ -114,34 +177,50 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
                  commands: Sequence[UserCommand] = (), preconditions=None,
                  push_force: float | None = None, push_direction: float | None = None,
                  push_band: str | None = None, rrd=None, progress: bool = False,
-                 push_start: float = PUSH_START, push_duration: float = PUSH_DURATION,
-                 learned_only: bool = False) -> tuple[dict, Record]:
-    """`learned_only`: every controller but `default` bids on its learned margin alone
-    (outside a learned pre-condition's data its controller is not eligible); else a
-    manual pre-condition answers there, and for controllers without a learned one."""
+                 push_start: float | None = None, push_duration: float = PUSH_DURATION,
+                 learned_only: bool = False,
+                 walk_distance: float = WALK_DISTANCE) -> tuple[dict, Record]:
+    """`learned_only`: every controller but `default` and the voluntary ones bids on its
+    learned margin alone (outside a learned pre-condition's data its controller is not
+    eligible); else a manual pre-condition answers there, and for controllers without a
+    learned one. `seconds` None: the scenario's default length."""
     from controllers import make_controller
-    from controllers.registry import controller_names
+    from controllers.registry import automatic_names, controller_names
 
     model = load_model(model_name)
     if scenario not in SCENARIOS:
         raise unknown_name("scenario", scenario, SCENARIOS)
     if push_band is not None and push_band not in PUSH_BANDS:
         raise unknown_name("push band", push_band, PUSH_BANDS)
+    if not (math.isfinite(walk_distance) and walk_distance > 0):
+        raise UserError(f"--walk-distance must be a positive number, got {walk_distance}")
+    if seconds is None:
+        seconds = walk_distance_seconds(walk_distance) if scenario == "walk" else 10.0
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
     names = controller_names(model_name)
+    if scenario == "walk" and "walk" not in names:
+        raise UserError(f"scenario 'walk' needs a walk controller; the {model_name} model's "
+                        f"repertoire is {', '.join(names)}")
     learned = {} if preconditions in (None, "manual") else load_preconditions(
         model, preconditions, names)
     if learned_only:
-        missing = [n for n in names if n != "default" and n not in learned]
+        missing = [n for n in automatic_names(model_name) if n != "default" and n not in learned]
         if missing:
             raise UserError(f"--learned-only needs a learned pre-condition for every controller "
                             f"but default; {preconditions} has none for {', '.join(missing)}")
     supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned,
                             SupervisorConfig(outside_data="no" if learned_only else "manual"))
-    qpos, qvel = start_state(model, scenario)
+    qpos, qvel = start_state(model, scenario, seed)
     push, force, direction = None, 0.0, 0.0
-    if scenario == "push-recovery":
+    pushed = scenario == "push-recovery" or (scenario == "walk" and (
+        push_force is not None or push_band is not None))
+    if scenario == "walk":
+        commands = [UserCommand(WALK_COMMAND, "walk"), *commands]
+        if push_start is None:
+            push_start = float(np.random.default_rng([seed, 2]).uniform(*WALK_PUSH_WINDOW))
+    push_start = PUSH_START if push_start is None else push_start
+    if pushed:
         force, direction = random_push(model, seed, push_band)
         force = force if push_force is None else push_force
         direction = direction if push_direction is None else push_direction
@@ -160,10 +239,12 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
                            title=f"{model_name}-{scenario}-{seed}")
     answered = LearnedShare(names, learned)
     supervisor.record.on_flush = answered.counting(None if logger is None else logger.log_steps)
+    watch = (WalkWatch(walk_distance, names.index("walk"), model.pelvis_body)
+             if scenario == "walk" else None)
     supervisor.warm_up()  # compile first: time the stepping only
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
-    record = supervisor.run(seconds, push, bar)
+    record = supervisor.run(seconds, push, bar, on_step=watch)
     wall = time.perf_counter() - start
     if bar is not None:
         bar.close()
@@ -171,13 +252,15 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     result = {
         "model": model_name, "scenario": scenario, "seed": seed,
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
-        "push_start_s": push_start, "push_duration_s": push_duration,
+        "push_start_s": round(push_start, 3) if pushed else None,
+        "push_duration_s": push_duration if pushed else None,
         "preconditions": {n: "learned" if n in learned else "manual" for n in names},
         "learned_only": learned_only,
         "learned_answered": answered.shares(record),
         "chain": record.chain(),
         "events": [e._asdict() for e in record.events],
         "ended_balanced": ended_balanced(record),
+        **({"walk": watch.summary()} if watch is not None else {}),
         "diverged": supervisor.diverged,
         "simulated_s": round(simulated, 3), "wall_s": round(wall, 3),
         "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,
@@ -243,7 +326,7 @@ def _progress(enabled: bool, seconds: float, model: Model):
 
 def describe(result: dict) -> str:
     lines = [f"{result['model']} / {result['scenario']} (seed {result['seed']})"]
-    if result["scenario"] == "push-recovery":
+    if result["push_start_s"] is not None:
         lines[0] += (f": push {result['push_force_n']:.0f} N toward "
                      f"{result['push_direction_deg']:.0f} deg for "
                      f"{result['push_duration_s']:.2f} s at {result['push_start_s']:.2f} s")
@@ -260,6 +343,17 @@ def describe(result: dict) -> str:
                      f"data, else the manual one does; it answered on {shares} of the steps")
     for link in result["chain"]:
         lines.append(f"  {link['start']:6.2f} - {link['end']:6.2f} s  {link['controller']}")
+    for event in result["events"]:
+        if event["kind"] == "refused":
+            lines.append(f"  {event['time']:6.2f} s  refused: {event['text']}")
+    if "walk" in result:
+        w = result["walk"]
+        lines.append(f"walked {w['distance_m']:g} m in {w['walking_s']:.1f} s "
+                     f"({w['speed_mps']:.2f} m/s), then asked to stop" if w["reached"] else
+                     f"did NOT walk {w['distance_m']:g} m")
+        if w["fell"]:
+            lines.append("fell on the way (the pelvis came below "
+                         f"{FALLEN_PELVIS_HEIGHT} m)")
     if result["model"] == "skeleton":
         lines.append("(the skeleton's repertoire is balance and default only so far: it does "
                      "not step, fall or get up)")

@@ -19,7 +19,7 @@ from mjx_compose.errors import UserError
 from mjx_compose.features import features
 from mjx_compose.model import Model
 from mjx_compose.supervisor.bidding import decide, manual_margin
-from mjx_compose.supervisor.commands import UserCommand
+from mjx_compose.supervisor.commands import STOP, UserCommand
 from mjx_compose.supervisor.config import SupervisorConfig, default_config
 from mjx_compose.supervisor.learned import make_bank
 from mjx_compose.supervisor.packing import (InputHead, InputPacker, TickOut, actuated_view,
@@ -92,7 +92,7 @@ class Supervisor:
                               unravel(tick.memory))
         command, memory = controller.act(obs, state, memory, tick.time_active)
         ok = jnp.asarray(controller.expected(obs, state, memory), bool)
-        done = jnp.asarray(controller.post(obs, state), bool)
+        done = jnp.asarray(controller.post(obs, state, memory), bool)
         tau = physics.pd_torque(model, state.qpos, state.qvel, command)
         springs = physics.limit_spring_torque(model, state.qpos, state.qvel)
         decision = (decide(index, self.default_index, bool(controller.sustains), margins,
@@ -166,9 +166,10 @@ class Supervisor:
         `record_window`, `on_flush`: the record holds at most twice that many steps and
         hands older ones to `on_flush` (`Record`), so a run of any length fits in memory."""
         for command in commands:
-            if command.controller not in self.names:
+            if command.controller not in self.names and command.controller != STOP:
                 raise UserError(f"command {command.time}:{command.controller}: unknown "
-                                f"controller; this run has {', '.join(sorted(self.names))}")
+                                f"controller; this run has {', '.join(sorted(self.names))} "
+                                f"(and {STOP}, which stops the active controller)")
         mj = self.model.mj_model
         if not hasattr(self, "data"):
             self._bind(mujoco.MjData(mj))
@@ -273,16 +274,31 @@ class Supervisor:
         arrived = False
         while self.pending and self.pending[0].time <= time + 1e-9:
             command = self.pending.pop(0)
+            if command.controller == STOP:
+                self._stop_active()
+                continue
             self.request, self.request_time = self.names.index(command.controller), time
             self._log("command", f"user asks for {command.controller}")
             arrived = True
-        if self.request is not None and time - self.request_time > self.config.command_timeout:
-            self._log("request-expired", f"{self.names[self.request]} never became eligible")
+        if (self.request is not None and self.request != self.active
+                and time - self.request_time > self.config.command_timeout):
+            self._log("refused", f"{self.names[self.request]}: its pre-conditions did not "
+                      f"hold within {self.config.command_timeout:g} s of the command")
             self.request = None
             self._update_scores(time)
         if arrived:
             self._update_scores(time)
         return arrived
+
+    def _stop_active(self) -> None:
+        name = self.names[self.active]
+        stopped = self.controllers[self.active].stop(self.memory(self.active))
+        if stopped is None:
+            self._log("refused", f"stop: the active controller, {name}, does not stop on "
+                      "command")
+            return
+        self.set_memory(self.active, stopped)
+        self._log("command", f"user asks {name} to stop")
 
     def _clear_request(self, time: float) -> None:
         self.request = None
@@ -335,12 +351,21 @@ class Supervisor:
             self.diverged = True
             self._log("diverged", "the simulation diverged (NaN or exploding state)")
 
-    def run(self, seconds: float, push=None, progress=None) -> Record:
-        """Steps for `seconds`. `push(time) -> force (3,)` gives the pelvis force per step."""
+    def command(self, command: UserCommand) -> None:
+        """Queues a user command while running (at `command.time`, or now if that passed)."""
+        if command.controller not in self.names and command.controller != STOP:
+            raise UserError(f"command {command.time}:{command.controller}: unknown controller")
+        self.pending = sorted([*self.pending, command])
+
+    def run(self, seconds: float, push=None, progress=None, on_step=None) -> Record:
+        """Steps for `seconds`. `push(time) -> force (3,)` gives the pelvis force per step;
+        `on_step(supervisor)` runs after each step (a scenario's own logic)."""
         steps = int(round(seconds / self.model.dt))
         for _ in range(steps):
             self.force = np.zeros(3) if push is None else np.asarray(push(self.data.time))
             self.step()
+            if on_step is not None:
+                on_step(self)
             if progress is not None:
                 progress.update(1)
             if self.diverged:

@@ -12,7 +12,7 @@ from mjx_compose.supervisor.packing import SENSED_SHAPES
 
 class Event(NamedTuple):
     time: float
-    kind: str  # "command", "transition", "guard", "request-expired", "diverged"
+    kind: str  # "command", "transition", "guard", "refused", "diverged"
     text: str
 
 
