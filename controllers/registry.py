@@ -12,6 +12,8 @@ from controllers.fall import Fall
 from controllers.kneel_to_crouch import KneelToCrouch
 from controllers.prone_to_kneel import ProneToKneel
 from controllers.protective_step import ProtectiveStep
+from controllers.sit_to_crouch import SitToCrouch
+from controllers.stand_to_sit import StandToSit
 from controllers.supine_to_kneel import SupineToKneel
 from controllers.walk import Walk
 from mjx_compose.errors import UserError, unknown_name
@@ -22,7 +24,8 @@ REGISTRY: dict[str, dict[str, type]] = {
                "crouch-to-stand": CrouchToStand, "prone-to-kneel": ProneToKneel,
                "kneel-to-crouch": KneelToCrouch, "fall": Fall,
                "supine-to-kneel": SupineToKneel, "protective-step": ProtectiveStep,
-               "double-stance-to-crouch": DoubleStanceToCrouch, "walk": Walk},
+               "double-stance-to-crouch": DoubleStanceToCrouch, "walk": Walk,
+               "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch},
     "skeleton": {"default": DefaultController, "balance": BalanceController},
 }
 

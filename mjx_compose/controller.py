@@ -75,5 +75,10 @@ class Controller:
         """(qpos, qvel) the sampler perturbs; None when the controller has none."""
         return None
 
+    def nominal_scene(self):
+        """The props (`mjx_compose.scene.Scene`) its nominal state needs (stand-to-sit: a
+        chair), or None: the flat floor."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.model.name!r})"

@@ -70,6 +70,11 @@ class Model:
     # joints get `_l` / `_r`), from NAME.json
     flexion_joints: dict[str, str] = field(repr=False)
     sided_joints: tuple[str, ...] = field(repr=False)
+    # The props (`mjx_compose.scene`), and their surfaces (k, 3: x0, x1, top), which the
+    # sensors measure heights against; none on a model as loaded.
+    scene: "Scene" = field(default=None, repr=False)
+    terrain: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32),
+                                repr=False)
 
     @property
     def total_mass(self) -> float:
@@ -141,8 +146,37 @@ def model_table(name: str) -> dict:
 def load_model(name: str) -> Model:
     """Loads a model of `MODEL_NAMES` (cached: one object per name)."""
     xml = model_path(name).read_text()
+    return _build(name, mujoco.MjModel.from_xml_string(xml),
+                  hashlib.sha256(xml.encode()).hexdigest())
+
+
+@functools.cache
+def with_scene(name: str, scene) -> Model:
+    """The model `name` with the props of `scene` (a `mjx_compose.scene.Scene`) added:
+    static boxes, each paired with every contact geom of the figure (cached per scene).
+    The figure's bodies, joints, actuators and sensors keep their indices."""
+    from mjx_compose.scene import HALF_WIDTH, PROP_RGBA
+
+    if not scene.boxes:
+        return load_model(name)
+    xml = model_path(name).read_text()
+    spec = mujoco.MjSpec.from_string(xml)
+    friction = [0.6, 0.6, 0.005, 0.0001, 0.0001]  # the floor pairs' (models/generate.py)
+    for box in scene.boxes:
+        spec.worldbody.add_geom(
+            name=box.name, type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[(box.x1 - box.x0) / 2, HALF_WIDTH, (box.z1 - box.z0) / 2],
+            pos=[(box.x0 + box.x1) / 2, 0.0, (box.z0 + box.z1) / 2],
+            contype=0, conaffinity=0, rgba=list(PROP_RGBA))
+        for geoms in PART_GEOMS.values():
+            for g in geoms:
+                spec.add_pair(geomname1=box.name, geomname2=g, condim=3, friction=friction)
+    identity = hashlib.sha256((xml + repr(tuple(scene))).encode()).hexdigest()
+    return _build(name, spec.compile(), identity, scene)
+
+
+def _build(name: str, mj_model: mujoco.MjModel, sha256: str, scene=None) -> Model:
     table = model_table(name)
-    mj_model = mujoco.MjModel.from_xml_string(xml)
     names = lambda obj, i: mujoco.mj_id2name(mj_model, obj, i)  # noqa: E731
     actuated_joints = mj_model.actuator_trnid[:, 0]
     geom_id = lambda g: mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
@@ -151,7 +185,7 @@ def load_model(name: str) -> Model:
         mj_model=mj_model,
         # MJX's default, jax.devices()[0], belongs to process 0 under jax.distributed.
         mjx_model=mjx.put_model(mj_model, device=jax.local_devices()[0]),
-        xml_sha256=hashlib.sha256(xml.encode()).hexdigest(),
+        xml_sha256=sha256,
         dof_names=_dof_names(mj_model),
         actuator_names=[names(mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj_model.nu)],
         actuated_qpos=mj_model.jnt_qposadr[actuated_joints].copy(),
@@ -165,6 +199,9 @@ def load_model(name: str) -> Model:
                         "support": _points(mj_model, SUPPORT_GEOMS)},
         flexion_joints=dict(table["flexion_joints"]),
         sided_joints=tuple(table["sided_joints"]),
+        scene=scene,
+        terrain=(scene.surfaces() if scene is not None
+                 else np.zeros((0, 3), np.float32)),
     )
 
 

@@ -11,6 +11,13 @@ the state at the start of the last step.
 Conventions: world z is up; `*_margin` is the signed horizontal distance (m) of a point's
 ground projection to the support polygon, positive inside. The planar robot's support
 polygon is the interval of touching heel/toe x coordinates.
+
+Ground: the floor (z = 0) and, on a model with props (`mjx_compose.scene`), the top of
+each prop. A contact point's height is taken above the highest surface under it (one it
+has not sunk more than `SINK` into: a point beside a stair's riser is over the step
+below), and the COM's and the pelvis's heights above the ground under the COM, so a
+figure standing on a landing reads as standing. Without props these are the heights
+above z = 0, computed as before.
 """
 
 from __future__ import annotations
@@ -28,6 +35,9 @@ from mjx_compose.model import CONTACT_PARTS, Model
 GRAVITY = np.array([0.0, 0.0, -9.81], np.float32)
 NO_SUPPORT_MARGIN = -1.0  # margin reported when no foot touches the ground
 CONTACT_DISTANCE = 0.005  # m: a geom this close to the floor touches it (the pairs' margin)
+SINK = 0.05  # m: a point this far below a surface's top is still on it
+# Where `Sensors.ground_profile` samples the ground: these offsets (m) along x from the COM.
+PROFILE_OFFSETS = np.round(np.arange(-0.8, 0.81, 0.1), 2).astype(np.float32)
 
 
 class Contacts(NamedTuple):
@@ -48,10 +58,10 @@ class Contacts(NamedTuple):
 
 
 class Sensors(NamedTuple):
-    com_pos: jax.Array  # (3,) m
+    com_pos: jax.Array  # (3,) m; z above the ground under the COM
     com_vel: jax.Array  # (3,) m/s
     com_acc: jax.Array  # (3,) m/s^2
-    pelvis_pos: jax.Array  # (3,) pelvis centre of mass
+    pelvis_pos: jax.Array  # (3,) pelvis centre of mass; z above the ground under the COM
     pelvis_vel: jax.Array
     pelvis_acc: jax.Array
     support_vertices: jax.Array  # (8, 3) ground points under both ends of heel_l, toe_l, heel_r, toe_r
@@ -61,6 +71,9 @@ class Sensors(NamedTuple):
     contacts: Contacts
     facing: jax.Array  # (3,) pelvis x axis
     up: jax.Array  # (3,) pelvis z axis
+    # (17,) m: the ground's height at `PROFILE_OFFSETS` from the COM along x, above the
+    # ground under the COM (what the figure sees of a chair or stairs; zeros on a floor)
+    ground_profile: jax.Array
 
 
 def _sensor_slice(model: Model, name: str) -> slice:
@@ -72,12 +85,24 @@ def _sensor_slice(model: Model, name: str) -> slice:
     return slice(adr, adr + int(mj.sensor_dim[i]))
 
 
+def ground_height(model: Model, x, z):
+    """The ground's height under points at (x, z): the highest prop top whose x extent holds
+    x and that lies below z + `SINK`, else the floor's 0. Only for a model with props."""
+    x0, x1, top = (jnp.asarray(column) for column in model.terrain.T)
+    over = (x[..., None] >= x0) & (x[..., None] <= x1) & (z[..., None] >= top - SINK)
+    return jnp.max(jnp.where(over, top, 0.0), axis=-1)
+
+
 def point_heights(model: Model, sensordata, part: str):
-    """Ground points under a part's contact-geom end spheres and their heights above z = 0."""
+    """Ground points under a part's contact-geom end spheres and their heights above the
+    ground."""
     addresses, radii = model.contact_points[part]
     centres = fused.take(sensordata, addresses)  # (k, 3)
-    height = centres[:, 2] - radii
-    return jnp.where(np.array([False, False, True]), 0.0, centres), height
+    bottom = centres[:, 2] - radii
+    if not len(model.terrain):
+        return jnp.where(np.array([False, False, True]), 0.0, centres), bottom
+    ground = ground_height(model, centres[:, 0], bottom)
+    return jnp.stack([centres[:, 0], centres[:, 1], ground], axis=1), bottom - ground
 
 
 def contact_flags(model: Model, sensordata) -> Contacts:
@@ -87,7 +112,10 @@ def contact_flags(model: Model, sensordata) -> Contacts:
     supervisor pays for every launch each step. (Slices and elementwise ors instead: XLA
     then kept many of the shared intermediates in kernels of their own, 30 more.)"""
     z, radii, members = _contact_table(model)
-    touching = sensordata[z] - radii < CONTACT_DISTANCE
+    bottom = sensordata[z] - radii
+    if len(model.terrain):
+        bottom = bottom - ground_height(model, sensordata[z - 2], bottom)
+    touching = bottom < CONTACT_DISTANCE
     padded = jnp.concatenate([touching, jnp.zeros(1, bool)])  # members pad with its index
     flags = jnp.any(padded[members], axis=-1)
     return Contacts(*(flags[i] for i in range(len(CONTACT_PARTS))))
@@ -203,6 +231,13 @@ def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
     points, height = point_heights(model, sensordata, "support")
     valid = height < CONTACT_DISTANCE
     com_pos, pelvis_pos = get("com_pos"), get("pelvis_pos")
+    profile = jnp.zeros(len(PROFILE_OFFSETS), jnp.float32)
+    if len(model.terrain):
+        ground = ground_height(model, com_pos[0], com_pos[2])
+        profile = ground_height(model, com_pos[0] + PROFILE_OFFSETS,
+                                jnp.full(len(PROFILE_OFFSETS), com_pos[2])) - ground
+        lift = jnp.stack([0.0, 0.0, ground]).astype(jnp.float32)
+        com_pos, pelvis_pos = com_pos - lift, pelvis_pos - lift
     return Sensors(
         com_pos=com_pos,
         com_vel=get("com_vel"),
@@ -217,4 +252,5 @@ def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
         contacts=contact_flags(model, sensordata),
         facing=get("pelvis_facing"),
         up=get("pelvis_up"),
+        ground_profile=profile,
     )

@@ -17,7 +17,7 @@ from learning.kernels import KernelParams
 from learning.precondition import LearnedPrecondition
 from mjx_compose.controller import Controller
 from mjx_compose.errors import UserError
-from mjx_compose.model import load_model
+from mjx_compose.model import load_model, with_scene
 from mjx_compose.physics import Command
 from mjx_compose.sampler import feature_names
 from learning.bank import SVMBank as LearnedBank
@@ -225,9 +225,13 @@ def repertoire(planar):
 @pytest.mark.parametrize("name", [n for n in REGISTRY["planar"] if n != "default"])
 def test_each_controller_reaches_its_post_conditions_from_its_nominal_state(
         planar, repertoire, name):
-    """A controller that goes on until stopped (walk) is asked to stop after 1 s."""
+    """A controller that goes on until stopped (walk) is asked to stop after 1 s; one
+    whose nominal state needs props (a chair) runs with them."""
     controller = make_controller(planar, name)
     stops = controller.stop(controller.init_memory()) is not None
+    if controller.nominal_scene() is not None:
+        repertoire = Supervisor(with_scene("planar", controller.nominal_scene()),
+                                [make_controller(planar, "default"), controller])
     repertoire.reset(*controller.nominal_state(planar), only=name,
                      commands=[UserCommand(1.0, "stop")] if stops else ())
     reached = False

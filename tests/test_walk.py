@@ -45,7 +45,7 @@ def test_a_command_whose_preconditions_do_not_hold_is_refused_with_its_reason():
     (["--scenario", "walk", "--walk-distance", "-1"], "--walk-distance: expected a positive"),
     (["--scenario", "walk", "--command", "2.0:fly"], "unknown controller"),
     (["--scenario", "walk", "--command", "later:stop"], "malformed command"),
-    (["--scenario", "walk", "--model", "skeleton"], "needs a walk controller"),
+    (["--scenario", "walk", "--model", "skeleton"], "needs walk; the skeleton model"),
 ])
 def test_bad_walk_input_exits_2_with_one_line(args, message):
     out = mjx_compose("run", *args)

@@ -2,14 +2,16 @@
 
 Entities (timeline `sim_time`, seconds of simulated time):
   world/floor, world/figure/<geom>   the figure's geoms following their bodies
+  world/props/<box>                  the scene's props (chair, stairs), static
   world/com, world/com_ground        the centre of mass and its ground projection
   world/support                      the support polygon (the heel/toe interval, planar)
-  world/contacts                     contact points with the floor
+  world/contacts                     contact points with the floor and the props
   bids/margin/<controller>           every controller's pre-condition margin
   bids/manual_margin/<controller>    for a learned pre-condition, the manual one beside it
   bids/priority/<controller>         its priority, logged only while it is eligible (bidding)
   supervisor/active                  the active controller (a state timeline)
-  supervisor/events                  user commands, transitions and the loop guard (text log)
+  supervisor/events                  user commands, transitions, the loop guard, refusals
+  repertoire/graph, /hand-overs      the run's hand-overs as a graph, and their counts
 The blueprint puts the 3D view left, the margins, bids, active controller and log right.
 """
 
@@ -23,11 +25,15 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mjx_compose.model import Model
+from mjx_compose.scene import HALF_WIDTH
+from mjx_compose.sensors import ground_height
 from mjx_compose.supervisor import Record
+from viz.repertoire_graph import HandoverGraph, log_graph
 
 TIMELINE = "sim_time"
 FIGURE_COLOR = (200, 170, 140)
 CONTACT_COLOR = (230, 60, 60)
+PROP_COLOR = (140, 115, 90)
 
 
 def blueprint(learned: bool = False) -> rrb.Blueprint:
@@ -37,7 +43,10 @@ def blueprint(learned: bool = False) -> rrb.Blueprint:
               ] if learned else []
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="figure"),
+            rrb.Tabs(rrb.Spatial3DView(origin="world", name="figure"),
+                     rrb.GraphView(origin="repertoire/graph", name="hand-overs"),
+                     rrb.TextDocumentView(origin="repertoire/hand-overs",
+                                          name="hand-over counts")),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="bids/margin", name="pre-condition margins (> 0: holds)"),
                 *manual,
@@ -64,8 +73,13 @@ def _geom_shapes(model: Model) -> dict[int, tuple[str, np.ndarray]]:
 
 def _log_static(rec: rr.RecordingStream, model: Model) -> None:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log("world/floor", rr.Boxes3D(half_sizes=[[3.0, 1.0, 0.005]], centers=[[0, 0, -0.005]],
+    rec.log("world/floor", rr.Boxes3D(half_sizes=[[15.0, 1.0, 0.005]], centers=[[10, 0, -0.005]],
                                       colors=[(90, 90, 100)]), static=True)
+    for box in (model.scene.boxes if model.scene is not None else ()):
+        rec.log(f"world/props/{box.name}", rr.Boxes3D(
+            half_sizes=[[(box.x1 - box.x0) / 2, HALF_WIDTH, (box.z1 - box.z0) / 2]],
+            centers=[[(box.x0 + box.x1) / 2, 0.0, (box.z0 + box.z1) / 2]],
+            colors=[PROP_COLOR], fill_mode="solid"), static=True)
     mj = model.mj_model
     for g, (name, size) in _geom_shapes(model).items():
         path = f"world/figure/{name}"
@@ -153,10 +167,14 @@ class RunLogger:
                                                          level=level))
         self._events_logged = len(events)
 
-    def close(self, record: Record) -> pathlib.Path:
-        """Logs the steps `record` still holds and its events, and closes the file."""
+    def close(self, record: Record, ended_balanced: bool = False) -> pathlib.Path:
+        """Logs the steps `record` still holds, its events and the graph of its hand-overs,
+        and closes the file."""
         self.log_steps(record.arrays(), record.flushed)
         self.log_events(record.events)
+        graph = HandoverGraph()
+        graph.add_run(record.events, ended_balanced)
+        log_graph(self.rec, graph)
         self.rec.flush()
         self.rec.disconnect()
         return self.path
@@ -208,7 +226,9 @@ def _log_figure(rec, model: Model, arrays, frames: np.ndarray) -> None:
         rec.send_columns(f"world/figure/{names[g][0]}", indexes=index,
                          columns=rr.Transform3D.columns(translation=pos[:, j],
                                                         quaternion=quat[:, j]))
-    com = arrays["com_pos"][frames]
+    com = arrays["com_pos"][frames].copy()
+    if len(model.terrain):  # the sensors give its height above the ground under it
+        com[:, 2] += np.asarray(ground_height(model, com[:, 0], np.full(len(com), 1e9)))
     rec.send_columns("world/com", indexes=index,
                      columns=rr.Points3D.columns(positions=com).partition([1] * len(frames)))
     ground = com * np.array([1.0, 1.0, 0.0])

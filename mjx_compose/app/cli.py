@@ -80,7 +80,8 @@ def _run_scenario(args) -> int:
         commands, args.preconditions, args.push_force, args.push_direction, args.push_band,
         args.rrd, progress=not args.json, push_start=args.push_start,
         push_duration=args.push_duration, learned_only=args.learned_only,
-        walk_distance=args.walk_distance)
+        walk_distance=args.walk_distance, seat_height=args.seat_height,
+        chair_gap=args.chair_gap)
     _emit(args, result, scenarios.describe(result))
     return 0
 
@@ -349,6 +350,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "active controller to stop (walk does)")
     p.add_argument("--walk-distance", type=checks.positive, default=10.0,
                    help="walk: metres to walk before the scenario asks for a stop")
+    p.add_argument("--seat-height", type=checks.finite, default=0.42,
+                   help="sit-and-rise: the chair's seat height, m (0.3-0.7)")
+    p.add_argument("--chair-gap", type=checks.finite, default=0.2,
+                   help="sit-and-rise: how far behind the ankles the seat's front edge is, m "
+                   "(0-0.5)")
     p.add_argument("--preconditions", default="manual",
                    help="'manual', or a folder of learned pre-conditions (one per sub-folder, "
                    "as `mjx-compose train` writes them)")

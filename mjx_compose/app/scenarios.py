@@ -6,6 +6,10 @@
                  or the given force and direction;
   getup-prone    lying face down at rest;
   getup-supine   lying face up at rest;
+  sit-and-rise   standing and balanced in front of a chair (its seat's front edge
+                 `chair_gap` m behind the ankles, `seat_height` m high); the user asks for
+                 stand-to-sit at `SIT_COMMAND` s and for sit-to-crouch `SIT_SECONDS` later;
+                 crouch-to-stand and balance take it from there;
   walk           standing and balanced (the seed varies the start: a small forward or
                  backward sway), the user asks for `walk` at `WALK_COMMAND` s and, once the
                  figure has walked `walk_distance` m, for a stop; with a push force or band,
@@ -26,12 +30,14 @@ import numpy as np
 
 from mjx_compose.app.viewer import rerun_command
 from mjx_compose.errors import UserError, unknown_name
-from mjx_compose.model import Model, load_model
+from mjx_compose.model import Model, load_model, with_scene
+from mjx_compose.scene import NO_SCENE, SEAT_HEIGHT, Box, Scene, chair, figure_clear_of
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
-SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "walk")
+SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "sit-and-rise", "walk")
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
+SIT_COMMAND, SIT_SECONDS = 0.5, 4.0  # s
 WALK_COMMAND = 0.5  # s
 WALK_DISTANCE = 10.0  # m
 WALK_PUSH_WINDOW = (2.5, 6.0)  # s: when a push during the walk may come
@@ -55,7 +61,7 @@ def random_push(model: Model, seed: int, band: str | None = None) -> tuple[float
 def start_state(model: Model, scenario: str, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     from controllers import poses
 
-    if scenario == "push-recovery":
+    if scenario in ("push-recovery", "sit-and-rise"):
         return poses.standing_state(model)
     if scenario == "walk":
         return swaying_state(model, seed)
@@ -63,6 +69,21 @@ def start_state(model: Model, scenario: str, seed: int = 0) -> tuple[np.ndarray,
         raise UserError(f"scenario {scenario!r} needs the planar robot's get-up repertoire; "
                         "the skeleton has balance and default only")
     return poses.lying_state(model, face_down=scenario == "getup-prone")
+
+
+def scenario_scene(scenario: str, seat_height: float, chair_gap: float) -> Scene:
+    """The props a scenario places: sit-and-rise's chair; the flat floor otherwise."""
+    if scenario != "sit-and-rise":
+        return NO_SCENE
+    if not (math.isfinite(chair_gap) and 0.0 <= chair_gap <= 0.5):
+        raise UserError(f"--chair-gap must be 0-0.5 m (the seat's front edge behind the "
+                        f"ankles), got {chair_gap}")
+    scene = Scene(chair(-chair_gap, seat_height))
+    figure_clear_of(scene, FEET_EXTENT[0], FEET_EXTENT[1], 0.0)
+    return scene
+
+
+FEET_EXTENT = (-0.06, 0.21)  # m: heels to toes, the ankles at x = 0 (standing)
 
 
 def swaying_state(model: Model, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -178,8 +199,9 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
                  push_force: float | None = None, push_direction: float | None = None,
                  push_band: str | None = None, rrd=None, progress: bool = False,
                  push_start: float | None = None, push_duration: float = PUSH_DURATION,
-                 learned_only: bool = False,
-                 walk_distance: float = WALK_DISTANCE) -> tuple[dict, Record]:
+                 learned_only: bool = False, walk_distance: float = WALK_DISTANCE,
+                 seat_height: float = SEAT_HEIGHT, chair_gap: float = 0.2
+                 ) -> tuple[dict, Record]:
     """`learned_only`: every controller but `default` and the voluntary ones bids on its
     learned margin alone (outside a learned pre-condition's data its controller is not
     eligible); else a manual pre-condition answers there, and for controllers without a
@@ -187,9 +209,11 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     from controllers import make_controller
     from controllers.registry import automatic_names, controller_names
 
-    model = load_model(model_name)
+    load_model(model_name)  # checks the name
     if scenario not in SCENARIOS:
         raise unknown_name("scenario", scenario, SCENARIOS)
+    scene = scenario_scene(scenario, seat_height, chair_gap)
+    model = with_scene(model_name, scene)
     if push_band is not None and push_band not in PUSH_BANDS:
         raise unknown_name("push band", push_band, PUSH_BANDS)
     if not (math.isfinite(walk_distance) and walk_distance > 0):
@@ -199,9 +223,11 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
     names = controller_names(model_name)
-    if scenario == "walk" and "walk" not in names:
-        raise UserError(f"scenario 'walk' needs a walk controller; the {model_name} model's "
-                        f"repertoire is {', '.join(names)}")
+    needs = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch")}
+    missing = [n for n in needs.get(scenario, ()) if n not in names]
+    if missing:
+        raise UserError(f"scenario {scenario!r} needs {' and '.join(missing)}; the "
+                        f"{model_name} model's repertoire is {', '.join(names)}")
     learned = {} if preconditions in (None, "manual") else load_preconditions(
         model, preconditions, names)
     if learned_only:
@@ -215,6 +241,9 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     push, force, direction = None, 0.0, 0.0
     pushed = scenario == "push-recovery" or (scenario == "walk" and (
         push_force is not None or push_band is not None))
+    if scenario == "sit-and-rise":
+        commands = [UserCommand(SIT_COMMAND, "stand-to-sit"),
+                    UserCommand(SIT_COMMAND + SIT_SECONDS, "sit-to-crouch"), *commands]
     if scenario == "walk":
         commands = [UserCommand(WALK_COMMAND, "walk"), *commands]
         if push_start is None:
@@ -251,6 +280,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     simulated = len(record) * model.dt
     result = {
         "model": model_name, "scenario": scenario, "seed": seed,
+        "scene": [box._asdict() for box in scene.boxes],
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": round(push_start, 3) if pushed else None,
         "push_duration_s": push_duration if pushed else None,
@@ -266,7 +296,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,
     }
     if logger is not None:
-        result["rrd"] = str(logger.close(record))
+        result["rrd"] = str(logger.close(record, result["ended_balanced"]))
     return result, record
 
 
@@ -326,6 +356,8 @@ def _progress(enabled: bool, seconds: float, model: Model):
 
 def describe(result: dict) -> str:
     lines = [f"{result['model']} / {result['scenario']} (seed {result['seed']})"]
+    if result.get("scene"):
+        lines.append("props: " + Scene(tuple(Box(**b) for b in result["scene"])).describe())
     if result["push_start_s"] is not None:
         lines[0] += (f": push {result['push_force_n']:.0f} N toward "
                      f"{result['push_direction_deg']:.0f} deg for "

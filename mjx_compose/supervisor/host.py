@@ -23,8 +23,8 @@ from mjx_compose.supervisor.commands import STOP, UserCommand
 from mjx_compose.supervisor.config import SupervisorConfig, default_config
 from mjx_compose.supervisor.learned import make_bank
 from mjx_compose.supervisor.packing import (InputHead, InputPacker, TickOut, actuated_view,
-                                            pack_output, tick_layout, unpack_input,
-                                            unpack_output)
+                                            pack_decision, pack_output, tick_layout,
+                                            unpack_input, unpack_output)
 from mjx_compose.supervisor.record import Event, Record
 
 
@@ -61,6 +61,7 @@ class Supervisor:
         self.default_index = self.names.index("default")
         self.priorities = np.array([c.priority for c in self.controllers], np.float64)
         self._voluntary = [bool(c.voluntary) for c in self.controllers]
+        self._sustains = [bool(c.sustains) for c in self.controllers]
         self._priorities = self.priorities.tolist()
         self._ticks: dict[int, Callable] = {}
         self._learned_bid = jax.jit(self._learned_bid_impl) if preconditions else None
@@ -112,7 +113,7 @@ class Supervisor:
 
     def _learned_bid_impl(self, handover):
         """From a tick's handover: every margin (learned ones where their data reaches) and
-        the bid on them, as the first `2n + 1` entries of a tick's output (`tick_layout`)."""
+        the bid on them, as the first `n + 2` entries of a tick's output (`tick_layout`)."""
         n, count = len(self.names), self._learned.count
         width = handover.shape[0] - 2 * n - 4 - count
         x, margins, scores, flags, inside = jnp.split(
@@ -125,8 +126,8 @@ class Supervisor:
         ok, done, sustains = flags[0] > 0.5, flags[1] > 0.5, flags[3] > 0.5
         margins, eligible, winner, _, _ = decide(flags[2], self.default_index, sustains,
                                                  margins, scores, ok, done)
-        return jnp.concatenate([margins, eligible.astype(jnp.float32),
-                                winner.astype(jnp.float32)[None]])
+        return jnp.concatenate([jnp.ravel(jnp.asarray(p, jnp.float32))
+                                for p in pack_decision(margins, eligible, winner)])
 
     def _tick(self, index: int):
         """Controller `index`'s compiled tick (compiled the first time it runs)."""
@@ -234,7 +235,10 @@ class Supervisor:
         scores = self._head.values[3:]
         for i, (priority, barred, voluntary) in enumerate(
                 zip(self._priorities, self.barred_until, self._voluntary)):
-            allowed = barred <= time and (i == request or not voluntary)
+            # A voluntary controller that sustains (stand-to-sit keeps the figure seated)
+            # stays in the bid while it is active, asked for or not.
+            holding = i == self.active and self._sustains[i]
+            allowed = barred <= time and (i == request or not voluntary or holding)
             scores[i] = priority + (boost if i == request else 0.0) if allowed else -math.inf
         upcoming = [b for b in self.barred_until if b > time]
         self._scores_until = min(upcoming) if upcoming else math.inf  # a bar then expires
@@ -308,15 +312,19 @@ class Supervisor:
         """One supervisor step: act, bid if needed, advance the physics by dt.
 
         The tick has already decided the bid (`decide`); the host only bids (takes its
-        winner) when a user command arrived, the active controller succeeded or failed,
-        or only the default controller is active."""
+        winner) when a user command arrived or a request waits, the active controller
+        succeeded or failed, or only the default controller is active. A request that
+        cannot be met yet leaves the active controller in charge."""
         time, active = self.data.time, self.active
         force_bid = (self.pending or self.request is not None) and self._take_commands(time)
         if time >= self._scores_until:
             self._update_scores(time)
         out, handover = self._tick_vector(active, False)
         failed, done = out[self._ok_at] < 0.5, out[self._done_at] > 0.5
-        bid = (force_bid or failed or done or active == self.default_index) \
+        # While a request waits, every step bids: the asked-for controller takes over as
+        # soon as its pre-conditions hold, and only it may interrupt the active one.
+        waiting = self.request is not None and self.request != active
+        bid = (force_bid or waiting or failed or done or active == self.default_index) \
             and self.only is None
         # The learned bid (its own program) runs only when its answer is used now.
         decision = self._decision(out, handover) if bid or handover is None else None
@@ -327,14 +335,18 @@ class Supervisor:
                           f"barred for {self.config.guard_cooldown:.2f} s")
                 self._update_scores(time)
             winner = int(decision[self._winner_at])
+            if not (failed or done) and active != self.default_index and winner != self.request:
+                winner = active
             if winner != active:
-                reason = ("command" if force_bid else "failure" if failed
-                          else "success" if done else "bid")
+                reason = ("command" if force_bid or winner == self.request else "failure"
+                          if failed else "success" if done else "bid")
                 self._log("transition", f"{self.names[active]} -> {self.names[winner]} "
                           f"({reason})")
                 if self.request is not None and active == self.request:
                     self._clear_request(time)
                 self.active, self.activated_at = winner, time
+                if self._voluntary[winner] or self._voluntary[active]:
+                    self._update_scores(time)
                 out = self._tick_vector(winner, True)[0]
             elif (done or failed) and self.request == active:
                 self._clear_request(time)

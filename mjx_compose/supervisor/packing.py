@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_compose import physics, sensors as sensing
+from mjx_compose import fused, physics, sensors as sensing
 
 
 class MjState(NamedTuple):
@@ -132,10 +132,30 @@ SENSED_SHAPES = {"com_pos": (3,), "com_margin": (), "support": (8, 2), "support_
                   "contacts": (len(sensing.Contacts._fields),)}
 
 
+def eligible_bits(eligible) -> jax.Array:
+    """Who is eligible as one float: bit i set for controller i (exact for up to 24): the
+    tick's output stays within `SMALL_BUFFER` however many controllers bid."""
+    weights = jnp.asarray(2.0 ** np.arange(eligible.shape[0]), jnp.float32)
+    return fused.sum(jnp.where(eligible, weights, 0.0))
+
+
+def eligible_flags(bits: np.ndarray, n: int) -> np.ndarray:
+    """`eligible_bits` undone: (..., 1) floats -> (..., n) bools."""
+    codes = np.asarray(bits).astype(np.int64)
+    return (codes & (1 << np.arange(n))) > 0
+
+
+def pack_decision(margins, eligible, winner) -> list:
+    """The first `2 + n` floats of a tick's output: margins, eligibility, winner."""
+    return [margins, eligible_bits(eligible), winner]
+
+
 def pack_output(decision, ctrl, springs, state: physics.State, obs: sensing.Sensors,
           memory) -> jax.Array:
+    margins, eligible, winner, ok, done = decision
     # The support points lie on the ground: their heights (0) are left out.
-    parts = [*decision, ctrl, springs, state.time, state.qpos, obs.com_pos, obs.com_margin,
+    parts = [*pack_decision(margins, eligible, winner), ok, done, ctrl, springs, state.time,
+             state.qpos, obs.com_pos, obs.com_margin,
              obs.support_vertices[:, :2], obs.support_valid, jnp.stack(list(obs.contacts)),
              memory]
     return jnp.concatenate([jnp.ravel(jnp.asarray(p, jnp.float32)) for p in parts])
@@ -145,7 +165,7 @@ def pack_output(decision, ctrl, springs, state: physics.State, obs: sensing.Sens
 def tick_layout(n: int, nu: int, nq: int) -> dict[str, slice]:
     """Where each field sits in the tick's output vector (`pack_output`'s order; the
     controller's memory follows from `layout["memory"].start`)."""
-    sizes = {"margins": n, "eligible": n, "winner": 1, "ok": 1, "done": 1, "ctrl": nu,
+    sizes = {"margins": n, "eligible": 1, "winner": 1, "ok": 1, "done": 1, "ctrl": nu,
              "springs": nu, "time": 1, "qpos": nq,
              **{k: int(np.prod(shape)) for k, shape in SENSED_SHAPES.items()}}
     ends = np.cumsum(list(sizes.values()))
@@ -155,7 +175,9 @@ def tick_layout(n: int, nu: int, nq: int) -> dict[str, slice]:
 
 
 def unpack_output(flat: np.ndarray, decision: np.ndarray, layout: dict[str, slice]) -> TickOut:
-    return TickOut(decision[layout["margins"]].copy(), decision[layout["eligible"]] > 0.5,
+    n = layout["margins"].stop
+    return TickOut(decision[layout["margins"]].copy(),
+                   eligible_flags(decision[layout["eligible"]], n)[0],
                    int(decision[layout["winner"]][0]), bool(flat[layout["ok"]][0] > 0.5),
                    bool(flat[layout["done"]][0] > 0.5), flat[layout["ctrl"]],
                    flat[layout["springs"]], flat[layout["memory"]])

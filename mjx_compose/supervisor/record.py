@@ -7,7 +7,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from mjx_compose.supervisor.packing import SENSED_SHAPES
+from mjx_compose.supervisor.packing import SENSED_SHAPES, eligible_flags
 
 
 class Event(NamedTuple):
@@ -116,7 +116,8 @@ class Record:
                                ).reshape(-1, decided)
         out = {"time": ticks[:, layout["time"].start].astype(np.float64),
                "margin": decisions[:, layout["margins"]],
-               "eligible": decisions[:, layout["eligible"]] > 0.5,
+               "eligible": eligible_flags(decisions[:, layout["eligible"]],
+                                          layout["margins"].stop),
                "bid": np.asarray(self.bid[steps], bool),
                "active": np.asarray(self.active[steps], np.int64),
                "manual_margin": ticks[:, layout["margins"]], "qpos": ticks[:, layout["qpos"]]}

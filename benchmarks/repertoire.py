@@ -1,0 +1,118 @@
+"""The repertoire as the supervisor uses it: every hand-over over a set of scenario runs, as
+a graph (controllers as nodes, hand-overs as edges with their counts and the share that
+succeeded), drawn to docs/repertoire.png; and how often each scenario ended balanced.
+Writes benchmarks/results/repertoire.json.
+
+    python benchmarks/repertoire.py [--pushes 100] [--walks 50]
+
+Runs (seeds no tuning looked at): push recovery, `--pushes` seeds from 2000 in each band;
+the walk scenario, `--walks` seeds from 6000, each with a small push; sit-and-rise on 25
+chairs (seats 0.38-0.48 m high, their front edges 0.1-0.3 m behind the ankles); both
+get-up scenarios. Manual pre-conditions throughout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import pathlib
+import time
+
+import envelope
+import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
+import numpy as np
+from controllers import make_controller, poses
+from controllers.registry import controller_names
+from mjx_compose.app.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, WALK_COMMAND,
+                                       WALK_DISTANCE, WALK_PUSH_WINDOW, WalkWatch,
+                                       ended_balanced, pelvis_push, random_push,
+                                       run_scenario, run_until_balanced, swaying_state,
+                                       walk_distance_seconds)
+from mjx_compose.model import load_model
+from mjx_compose.supervisor import Supervisor, UserCommand
+from viz.repertoire_graph import HandoverGraph, draw_png
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results" / "repertoire.json"
+PICTURE = ROOT / "docs" / "repertoire.png"
+SEAT_HEIGHTS, CHAIR_GAPS = (0.38, 0.40, 0.42, 0.45, 0.48), (0.1, 0.15, 0.2, 0.25, 0.3)
+
+
+def push_runs(supervisor, model, graph, seeds) -> dict:
+    out = {}
+    for band in PUSH_BANDS:
+        ok = 0
+        for seed in seeds:
+            force, direction = random_push(model, seed, band)
+            supervisor.reset(*poses.standing_state(model))
+            balanced, _ = run_until_balanced(supervisor, 10.0, 0.5,
+                                             pelvis_push(model, force, direction),
+                                             after=PUSH_START + PUSH_DURATION)
+            graph.add_run(supervisor.record.events, balanced)
+            ok += balanced
+        out[band] = {"runs": len(seeds), "ended_balanced": ok}
+        print(f"push {band}: {ok}/{len(seeds)} balanced", flush=True)
+    return out
+
+
+def walk_runs(supervisor, model, graph, seeds) -> dict:
+    ok = 0
+    for seed in seeds:
+        force, direction = random_push(model, seed, "small")
+        start = float(np.random.default_rng([seed, 2]).uniform(*WALK_PUSH_WINDOW))
+        watch = WalkWatch(WALK_DISTANCE, supervisor.names.index("walk"), model.pelvis_body)
+        supervisor.reset(*swaying_state(model, seed), [UserCommand(WALK_COMMAND, "walk")])
+        record = supervisor.run(walk_distance_seconds(WALK_DISTANCE),
+                                pelvis_push(model, force, direction, start, PUSH_DURATION),
+                                on_step=watch)
+        balanced = ended_balanced(record)
+        graph.add_run(record.events, balanced)
+        ok += balanced
+    print(f"walk: {ok}/{len(seeds)} balanced", flush=True)
+    return {"runs": len(seeds), "ended_balanced": ok}
+
+
+def scenario_runs(graph) -> dict:
+    out = {}
+    for seat, gap in itertools.product(SEAT_HEIGHTS, CHAIR_GAPS):
+        result, _ = run_scenario("planar", "sit-and-rise", seat_height=seat, chair_gap=gap)
+        graph.add_run(result["events"], result["ended_balanced"])
+        out.setdefault("sit-and-rise", []).append(
+            {"seat_height_m": seat, "chair_gap_m": gap, "ended_balanced": result["ended_balanced"],
+             "chain": " > ".join(link["controller"] for link in result["chain"])})
+    for name in ("getup-prone", "getup-supine"):
+        result, _ = run_scenario("planar", name)
+        graph.add_run(result["events"], result["ended_balanced"])
+        out[name] = {"ended_balanced": result["ended_balanced"],
+                     "chain": " > ".join(link["controller"] for link in result["chain"])}
+    sit = out["sit-and-rise"]
+    print(f"sit-and-rise: {sum(r['ended_balanced'] for r in sit)}/{len(sit)} balanced", flush=True)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--pushes", type=int, default=100)
+    parser.add_argument("--walks", type=int, default=50)
+    parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    parser.add_argument("--picture", type=pathlib.Path, default=PICTURE)
+    args = parser.parse_args()
+    model = load_model("planar")
+    supervisor = Supervisor(model, [make_controller(model, n)
+                                    for n in controller_names("planar")])
+    supervisor.reset(*poses.standing_state(model))
+    supervisor.warm_up()
+    graph, start = HandoverGraph(), time.perf_counter()
+    scenarios = {"push-recovery": push_runs(supervisor, model, graph,
+                                            list(range(2000, 2000 + args.pushes))),
+                 "walk": walk_runs(supervisor, model, graph, list(range(6000, 6000 + args.walks))),
+                 **scenario_runs(graph)}
+    draw_png(graph, args.picture)
+    envelope.write(args.out, "repertoire", {"graph": graph.to_dict(), "scenarios": scenarios,
+                                            "picture": str(args.picture.relative_to(ROOT)),
+                                            "wall_s": round(time.perf_counter() - start, 1)})
+    print(f"wrote {args.picture}")
+
+
+if __name__ == "__main__":
+    main()
