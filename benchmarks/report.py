@@ -84,6 +84,42 @@ def walk_rows() -> tuple[list[str], dict | None]:
     return rows, env
 
 
+def repertoire_lines(readme: bool) -> list[str]:
+    env = _read("repertoire")
+    if env is None:
+        return []
+    r = env["results"]
+    s = r["scenarios"]
+    pushes = sum(b["runs"] for b in s["push-recovery"].values())
+    sit = s["sit-and-rise"]
+    sat = sum(x["ended_balanced"] for x in sit)
+    picture = r["picture"] if readme else "repertoire.png"
+    lines = [f"The repertoire as the supervisor used it: every hand-over in {r['graph']['runs']} "
+             f"runs (push recovery {pushes}, walk {s['walk']['runs']} with a small push, "
+             f"sit-and-rise on {len(sit)} chairs, both get-ups; manual pre-conditions), "
+             "with how many there were and the share after which the receiving controller did "
+             f"not fail (`python benchmarks/repertoire.py`). Sit-and-rise ended balanced on "
+             f"{sat} of {len(sit)} chairs (seats "
+             f"{min(x['seat_height_m'] for x in sit):.2f}-{max(x['seat_height_m'] for x in sit):.2f}"
+             f" m high, 0.1-0.3 m behind the ankles).", "",
+             f"![hand-overs]({picture})", ""]
+    if not readme:
+        heights = sorted({x["seat_height_m"] for x in sit})
+        gaps = sorted({x["chair_gap_m"] for x in sit})
+        lines += ["Sit-and-rise by chair (seat height down, front edge behind the ankles "
+                  "across; yes: ended balanced):", "",
+                  "| seat m | " + " | ".join(f"{g:.2f} m" for g in gaps) + " |",
+                  "| --- |" + " --- |" * len(gaps)]
+        for h in heights:
+            cells = [next(("yes" if x["ended_balanced"] else "no") for x in sit
+                          if x["seat_height_m"] == h and x["chair_gap_m"] == g) for g in gaps]
+            lines.append(f"| {h:.2f} | " + " | ".join(cells) + " |")
+        lines += ["", "Failures: " + "; ".join(
+            f"{x['seat_height_m']:.2f} m / {x['chair_gap_m']:.2f} m: {x['chain']}"
+            for x in sit if not x["ended_balanced"]) if sat < len(sit) else "", ""]
+    return lines
+
+
 def _walk_caption(env: dict) -> str:
     runs = env["results"]["flat"]["runs"]
     return (f"Walk (planar robot, `mjx-compose run --scenario walk`: {runs} seeds, each a "
@@ -219,7 +255,7 @@ def readme_block() -> str:
              "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning, "
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
-             *walk, "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
+             *walk, *repertoire_lines(readme=True), "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
              *SAMPLER_HEAD, *samp, "",
              "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
              "(largest size per kernel):", "", *SVM_HEAD,
@@ -228,6 +264,7 @@ def readme_block() -> str:
              "benchmarks/results/supervisor_2000.json --preconditions "
              "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
              "runs/planar-learned`, `python benchmarks/walk.py`, "
+             "`python benchmarks/repertoire.py`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
@@ -270,6 +307,11 @@ def results_page() -> str:
                     for seed, chain in b["failures"].items()]
         if failures:
             out += ["Runs that did not end balanced:", "", *failures[:12], ""]
+    lines = repertoire_lines(readme=False)
+    if lines:
+        env = _read("repertoire")
+        out += ["## The repertoire's hand-overs", "", f"`{env.get('command')}` "
+                f"({_machine(env)})", "", *lines]
     env = _read("handover")
     if env is not None:
         out += ["## Learned pre-conditions on the states the chain hands over in", "",

@@ -40,3 +40,34 @@ def test_dataset_view_reads_back_with_both_classes_and_the_margin(tmp_path):
     with pytest.raises(UserError, match="unknown feature 'nope'"):
         log_dataset(x, y, meta, ["com_offset_x", "nope"], tmp_path / "e.rrd")
     assert not (tmp_path / "e.rrd").exists()
+
+
+def test_the_handover_graph_counts_hand_overs_and_whether_they_held(tmp_path):
+    from PIL import Image
+
+    from viz.repertoire_graph import HandoverGraph, draw_png
+
+    run = [{"time": t, "kind": "transition", "text": text} for t, text in enumerate([
+        "default -> balance (bid)", "balance -> fall (failure)", "fall -> default (success)",
+        "default -> prone-to-kneel (bid)", "prone-to-kneel -> default (failure)"])]
+    graph = HandoverGraph()
+    graph.add_run(run, ended_balanced=False)
+    graph.add_run(run[:2], ended_balanced=False)
+    edges = {(e["from"], e["to"]): (e["count"], e["succeeded"]) for e in graph.to_dict()["edges"]}
+    assert edges[("default", "balance")] == (2, 0)  # balance failed after both
+    assert edges[("balance", "fall")] == (2, 1)  # fall succeeded once; the second run ended
+    assert edges[("default", "prone-to-kneel")] == (1, 0)
+    assert HandoverGraph.from_dict(graph.to_dict()).to_dict() == graph.to_dict()
+    path = draw_png(graph, tmp_path / "graph.png")
+    assert Image.open(path).size == (1400, 1000)
+
+
+def test_a_run_recording_holds_its_hand_over_graph(tmp_path):
+    from test_cli import mjx_compose
+
+    rrd = tmp_path / "run.rrd"
+    out = mjx_compose("run", "--scenario", "push-recovery", "--push-force", "300",
+                      "--seconds", "2.5", "--rrd", str(rrd))
+    assert out.returncode == 0, out.stderr[-2000:]
+    entities = set(rerun.chunk.RrdReader(str(rrd)).store().schema().entity_paths())
+    assert {"/repertoire/graph", "/repertoire/hand-overs", "/world/floor"} <= entities
