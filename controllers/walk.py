@@ -122,15 +122,12 @@ class Walk(Controller):
 
     def __init__(self, model, config=None):
         super().__init__(model, config)
-        c = self.config
         self.legs = legs = PlanarLegs(model)
         self._stand = jnp.asarray(poses.standing_pose(model), jnp.float32)
         self._kp = jnp.asarray(model.per_joint(poses.STAND_KP))
         self._kd = jnp.asarray(model.per_joint(poses.STAND_KD))
         self._ankles = np.array([legs.ankle["l"], legs.ankle["r"]])
         self._leg = {s: (legs.hip[s], legs.knee[s], legs.ankle[s]) for s in "lr"}
-        self._limit = jnp.asarray(model.torque_limit, jnp.float32)
-        del c
 
     def init_memory(self, joint_angles=None):
         zero = jnp.zeros((), jnp.float32)

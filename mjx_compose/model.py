@@ -72,7 +72,7 @@ class Model:
     sided_joints: tuple[str, ...] = field(repr=False)
     # The props (`mjx_compose.scene`), and their surfaces (k, 3: x0, x1, top), which the
     # sensors measure heights against; none on a model as loaded.
-    scene: "Scene" = field(default=None, repr=False)
+    scene: object = field(default=None, repr=False)  # a mjx_compose.scene.Scene, or None
     terrain: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32),
                                 repr=False)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import mjx_compose  # noqa: F401  (JAX set-up before jax is used)
-from controllers import make_controller, poses
+from controllers import poses
 from controllers.stand_to_sit import chair_scene, seated_state
 from mjx_compose import sensors as sensing
 from mjx_compose.errors import UserError

@@ -234,7 +234,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         missing = [n for n in automatic_names(model_name) if n != "default" and n not in learned]
         if missing:
             raise UserError(f"--learned-only needs a learned pre-condition for every controller "
-                            f"but default; {preconditions} has none for {', '.join(missing)}")
+                            f"that bids on its own but default; {preconditions} has none for "
+                            f"{', '.join(missing)}")
     supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned,
                             SupervisorConfig(outside_data="no" if learned_only else "manual"))
     qpos, qvel = start_state(model, scenario, seed)
