@@ -127,9 +127,11 @@ def _initialize_cpu_kernels() -> None:
         pass
 
 
-def load_or_export(jitted, specs: Sequence[jax.ShapeDtypeStruct], key: str) -> Callable:
+def load_or_export(jitted, specs: Sequence[jax.ShapeDtypeStruct], key: str,
+                   donate_argnums: tuple[int, ...] = ()) -> Callable:
     """`jitted` (flat arrays in, a flat tuple out) compiled for arguments shaped and
-    sharded as `specs`, traced once per `key` on this machine."""
+    sharded as `specs`, traced once per `key` on this machine. The arguments at
+    `donate_argnums` are consumed by the call (their buffers may hold its outputs)."""
     folder = _folder()
     path = folder / f"{key}.jax-exported" if folder else None
     exported = None
@@ -147,7 +149,7 @@ def load_or_export(jitted, specs: Sequence[jax.ShapeDtypeStruct], key: str) -> C
                 _write_atomic(path, exported.serialize())
             except OSError:
                 pass  # a cache that cannot be written only costs the next start its tracing
-    return jax.jit(exported.call).lower(*specs).compile()
+    return jax.jit(exported.call, donate_argnums=donate_argnums).lower(*specs).compile()
 
 
 def _write_atomic(path: pathlib.Path, payload: bytes) -> None:

@@ -19,7 +19,9 @@ chunk it was computed in, so an interrupted run resumes to the same bits.
 Batches are split over every device JAX sees (`shard_map` over a 1-D device mesh):
 both host CPU cores here, every GPU of a machine, or every device of every host under
 `jax.distributed` (see README). Each device leaves its time loop as soon as all of its
-own rollouts are done.
+own rollouts are done. A chunk runs as a series of calls of at most a budget of control
+steps each (about a second of wall time), so a caller hears how many samples have ended
+while the chunk runs; the split never changes a bit.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -176,6 +179,14 @@ class _Results(NamedTuple):
     force: jax.Array
 
 
+class _Carry(NamedTuple):
+    """What a chunk carries from one call of the compiled program to the next."""
+
+    lanes: _Lanes
+    next_slot: jax.Array  # (1,): the device's next local sample slot to hand out
+    results: _Results
+
+
 class Sampler:
     """Compiled sampler for one (model, controller, chunk size); reuse it across chunks.
 
@@ -253,7 +264,8 @@ class Sampler:
                       reset(start.command, lane.command),
                       reset(perturb_steps, lane.perturb_steps)), next_slot + jnp.sum(done)
 
-    def _local_batch(self, index, start_qpos, start_qvel, params: Params):
+    def _local_begin(self, index, start_qpos, start_qvel, params: Params):
+        """The start states, and the carry of a chunk whose lanes took their first samples."""
         n, lanes, d = index.shape[0], self.lanes, len(feature_names(self.model))
         starts = jax.vmap(self._start)(start_qpos, start_qvel)
         first = jax.tree.map(lambda a: jnp.broadcast_to(a[0], (lanes,) + a.shape[1:]), starts)
@@ -267,10 +279,16 @@ class Sampler:
             jnp.zeros((lanes,), jnp.int32))
         lane, next_slot = self._refill(params, starts, idle, jnp.ones((lanes,), bool),
                                        jnp.int32(0), index)
+        return starts, _Carry(lane, next_slot[None], results)
+
+    def _local_advance(self, starts: _Starts, carry: _Carry, index, params: Params, budget):
+        """At most `budget` control steps of every lane. Returns the carry, whether a lane
+        of any device is still busy, and how many of the chunk's samples have ended."""
+        n = index.shape[0]
         step = jax.vmap(functools.partial(self._lane_step, params))
 
-        def body(carry):
-            lane, next_slot, results = carry
+        def body(loop):
+            i, lane, next_slot, results = loop
             slot = jnp.maximum(lane.slot, 0)
             new_lane, outcome, steps, x, at_start = step(lane)
             done = (outcome != RUNNING) & (lane.slot >= 0)
@@ -281,49 +299,96 @@ class Sampler:
                                write(done, results.steps, steps),
                                write(done, results.force, lane.force))
             new_lane, next_slot = self._refill(params, starts, new_lane, done, next_slot, index)
-            return new_lane, next_slot, results
+            return i + 1, new_lane, next_slot, results
 
-        _, _, results = jax.lax.while_loop(lambda c: jnp.any(c[0].slot >= 0), body,
-                                           (lane, next_slot, results))
-        return results.x, results.outcome, results.steps, results.force
+        _, lane, next_slot, results = jax.lax.while_loop(
+            lambda loop: (loop[0] < budget) & jnp.any(loop[1].slot >= 0), body,
+            (jnp.int32(0), carry.lanes, carry.next_slot[0], carry.results))
+        busy = jax.lax.psum(jnp.any(lane.slot >= 0).astype(jnp.int32), "batch")
+        ended = jax.lax.psum(jnp.sum(results.outcome != RUNNING, dtype=jnp.int32), "batch")
+        return _Carry(lane, next_slot[None], results), busy, ended
+
+    def _local_shapes(self):
+        """The per-device start states and carry, as shapes."""
+        mj, local = self.model.mj_model, self.batch_size // len(self.devices)
+        params = Params.of(default_config(), 0, self.model.dt)
+        return jax.eval_shape(
+            self._local_begin, jax.ShapeDtypeStruct((local,), np.int32),
+            jax.ShapeDtypeStruct((START_CAPACITY, mj.nq), np.float32),
+            jax.ShapeDtypeStruct((START_CAPACITY, mj.nv), np.float32),
+            Params(*(jax.ShapeDtypeStruct((), p.dtype) for p in params)))
 
     def _compile(self):
-        spec = PartitionSpec("batch")
+        """Two programs on flat arrays: `begin` (index, start qpos, start qvel, params) ->
+        start-state leaves + carry leaves; `advance` (start-state leaves, carry leaves,
+        index, params, budget) -> carry leaves, busy, ended. Every leaf is split over the
+        devices along its leading axis; empty leaves (MJX keeps some) stay inside."""
+        starts, carry = self._local_shapes()
+        self._starts_leaves, self._carry_leaves = _FlatTree(starts), _FlatTree(carry)
+        n_starts, n_carry = len(self._starts_leaves.kept), len(self._carry_leaves.kept)
+        spec, whole, n_params = PartitionSpec("batch"), PartitionSpec(), len(Params._fields)
+
+        def begin(index, qpos, qvel, *params):
+            starts, carry = self._local_begin(index, qpos, qvel, Params(*params))
+            return self._starts_leaves.flatten(starts) + self._carry_leaves.flatten(carry)
+
+        def advance(*args):
+            starts = self._starts_leaves.unflatten(args[:n_starts])
+            carry = self._carry_leaves.unflatten(args[n_starts:n_starts + n_carry])
+            index, params = args[n_starts + n_carry], Params(*args[-1 - n_params:-1])
+            carry, busy, ended = self._local_advance(starts, carry, index, params, args[-1])
+            return self._carry_leaves.flatten(carry) + (busy, ended)
+
         # check_vma=False: MJX's solver mixes per-device and replicated values in lax.cond.
-        replicated = Params(*([PartitionSpec()] * len(Params._fields)))
-        whole = PartitionSpec()
-        mapped = jax.shard_map(self._local_batch, mesh=self.mesh,
-                               in_specs=(spec, whole, whole, replicated),
-                               out_specs=(spec, spec, spec, spec), check_vma=False)
-        return jax.jit(lambda index, qpos, qvel, *params: mapped(index, qpos, qvel,
-                                                                Params(*params)))
+        mapped_begin = jax.shard_map(begin, mesh=self.mesh,
+                                     in_specs=(spec, whole, whole) + (whole,) * n_params,
+                                     out_specs=(spec,) * (n_starts + n_carry), check_vma=False)
+        mapped_advance = jax.shard_map(
+            advance, mesh=self.mesh,
+            in_specs=(spec,) * (n_starts + n_carry + 1) + (whole,) * (n_params + 1),
+            out_specs=(spec,) * n_carry + (whole, whole), check_vma=False)
+        return jax.jit(mapped_begin), jax.jit(mapped_advance)
 
     def prepare(self):
-        """The compiled program: traced, or loaded from the program cache on a warm start."""
+        """The compiled (begin, advance) programs: traced, or loaded from the program cache
+        on a warm start."""
         if self._compiled is None:
             batch = NamedSharding(self.mesh, PartitionSpec("batch"))
             replicated = NamedSharding(self.mesh, PartitionSpec())
-            params = Params.of(default_config(), 0, self.model.dt)
-            mj = self.model.mj_model
-            specs = [jax.ShapeDtypeStruct((self.batch_size,), np.int32, sharding=batch)]
-            specs += [jax.ShapeDtypeStruct((START_CAPACITY, width), np.float32,
-                                           sharding=replicated) for width in (mj.nq, mj.nv)]
-            specs += [jax.ShapeDtypeStruct((), p.dtype, sharding=replicated) for p in params]
-            self._compiled = program_cache.load_or_export(self._jitted, specs, self._program_key())
+            devices = len(self.devices)
+            params = [jax.ShapeDtypeStruct((), p.dtype, sharding=replicated)
+                      for p in Params.of(default_config(), 0, self.model.dt)]
+            index = jax.ShapeDtypeStruct((self.batch_size,), np.int32, sharding=batch)
+            start_rows = [jax.ShapeDtypeStruct((START_CAPACITY, width), np.float32,
+                                               sharding=replicated)
+                          for width in (self.model.mj_model.nq, self.model.mj_model.nv)]
+            split = lambda leaf: jax.ShapeDtypeStruct(  # noqa: E731
+                (leaf.shape[0] * devices,) + leaf.shape[1:], leaf.dtype, sharding=batch)
+            leaves = [split(leaf) for leaf in self._starts_leaves.kept + self._carry_leaves.kept]
+            budget = jax.ShapeDtypeStruct((), np.int32, sharding=replicated)
+            jit_begin, jit_advance = self._jitted
+            n_starts = len(self._starts_leaves.kept)
+            begin = program_cache.load_or_export(jit_begin, [index, *start_rows, *params],
+                                                 self._program_key("sampler-begin"))
+            advance = program_cache.load_or_export(
+                jit_advance, [*leaves, index, *params, budget], self._program_key("sampler-advance"),
+                donate_argnums=tuple(range(n_starts, len(leaves))))
+            self._compiled = begin, advance
         return self._compiled
 
-    def _program_key(self) -> str:
+    def _program_key(self, name: str) -> str:
         return program_cache.program_key(
-            "sampler", self.devices, model=self.model.xml_sha256,
+            name, self.devices, model=self.model.xml_sha256,
             controller=(type(self.controller).__name__, repr(self.controller.config)),
             batch_size=self.batch_size, lanes=self.lanes, start_capacity=START_CAPACITY)
 
     def run(self, indices: np.ndarray, config: SamplerConfig, seed: int,
-            starts: StartSet | None = None) -> Batch:
+            starts: StartSet | None = None, on_progress=None) -> Batch:
         """Samples the given global indices (at most one chunk) from `starts` (default: the
         controller's nominal state). The chunk is padded with index -1, which no lane
         takes, and the start set with copies of its first state, so one compiled program
-        serves every call."""
+        serves every call. `on_progress(ended)` hears, about every `PROGRESS_SECONDS`, how
+        many of these samples have ended; how the work is split in time never changes a bit."""
         config.validate()
         starts = check_starts(StartSet.nominal(self.model, self.controller) if starts is None
                               else starts, self.model)
@@ -344,11 +409,53 @@ class Sampler:
                            starts.count)
         pad = lambda a: np.concatenate(  # noqa: E731
             [a, np.repeat(a[:1], START_CAPACITY - len(a), axis=0)])
-        x, outcome, steps, force = self.prepare()(global_index, pad(starts.qpos),
-                                                  pad(starts.qvel), *params)
-        x, outcome, steps, force = (_gather(a)[positions] for a in (x, outcome, steps, force))
+        begin, advance = self.prepare()
+        leaves = begin(global_index, pad(starts.qpos), pad(starts.qvel), *params)
+        n_starts = len(self._starts_leaves.kept)
+        start_leaves, carry = leaves[:n_starts], leaves[n_starts:]
+        budget = FIRST_BUDGET
+        while True:
+            began = time.perf_counter()
+            *carry, busy, ended = advance(*start_leaves, *carry, global_index, *params,
+                                          np.int32(budget))
+            if on_progress is not None:
+                on_progress(int(ended))
+            if not int(busy):
+                break
+            budget = _next_budget(budget, time.perf_counter() - began)
+        results = self._carry_leaves.unflatten(carry).results
+        x, outcome, steps, force = (_gather(a)[positions] for a in results)
         return Batch(indices, x.astype(np.float32), outcome.astype(np.int8),
                      steps.astype(np.int32), force.astype(np.float32))
+
+
+class _FlatTree:
+    """A pytree's structure, flattened to its non-empty leaves and rebuilt from them."""
+
+    def __init__(self, shapes):
+        leaves, self.tree = jax.tree.flatten(shapes)
+        self.shapes = leaves
+        self.kept = [leaf for leaf in leaves if leaf.size]
+
+    def flatten(self, tree) -> tuple:
+        return tuple(leaf for leaf in jax.tree.leaves(tree) if leaf.size)
+
+    def unflatten(self, kept):
+        kept = iter(kept)
+        return jax.tree.unflatten(self.tree, [
+            next(kept) if shape.size else jnp.zeros(shape.shape, shape.dtype)
+            for shape in self.shapes])
+
+
+PROGRESS_SECONDS = 1.0  # wall time between progress reports within a chunk
+FIRST_BUDGET = 64  # control steps of the first call of a chunk
+MAX_BUDGET = 1 << 16
+
+
+def _next_budget(budget: int, seconds: float) -> int:
+    """The control steps of the next call, aiming at `PROGRESS_SECONDS` of wall time."""
+    aim = budget * PROGRESS_SECONDS / max(seconds, 1e-3)
+    return int(np.clip(aim, 1, min(MAX_BUDGET, 4 * budget)))
 
 
 def effective_config(controller: Controller, config: SamplerConfig) -> SamplerConfig:

@@ -268,3 +268,32 @@ def test_a_long_run_keeps_a_bounded_record_and_streams_every_step_to_the_recordi
     rows = [int(line.split("rows=")[1].split()[0]) for line in summary.splitlines()
             if line.split()[:1] == ["/bids/margin/balance"] and "rows=" in line]
     assert sum(rows) == full_steps  # every step, streamed in chunks
+
+
+def test_the_bar_counts_samples_as_they_end_within_a_chunk():
+    import concurrent.futures
+
+    from mjx_compose.app.sample_job import _wait
+
+    class Bar:
+        n, seen = 0, []
+
+        def update(self, k):
+            self.n += k
+            self.seen.append(self.n)
+
+        def set_description(self, text):
+            pass
+
+    ended = [0]
+
+    def chunk():
+        for _ in range(4):
+            time.sleep(1.1)
+            ended[0] += 10
+
+    pool = concurrent.futures.ThreadPoolExecutor(1)
+    _wait(pool.submit(chunk), Bar(), "sampling chunk 2/2", 60, "chunk 1",
+          position=lambda: 100 + ended[0])
+    assert len(set(Bar.seen)) >= 2  # it moved before the chunk ended
+    assert Bar.seen == sorted(Bar.seen) and 100 <= Bar.seen[0] and Bar.seen[-1] <= 140

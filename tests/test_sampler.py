@@ -80,3 +80,19 @@ def test_feature_names_match_the_feature_vector():
 def test_bad_config_is_a_user_error(changes):
     with pytest.raises(mjx_compose.UserError):
         dataclasses.replace(CONFIG, **changes).validate()
+
+
+def test_a_chunk_split_into_many_calls_gives_the_same_bits_and_reports_progress(monkeypatch):
+    model = mjx_compose.load_model("planar")
+    ctrl = make_controller("planar", "balance")
+    compiled = sampler.sampler_for(model, ctrl, CONFIG.chunk_size)
+    whole = compiled.run(np.arange(N), CONFIG, 5)
+    monkeypatch.setattr(sampler, "FIRST_BUDGET", 7)
+    monkeypatch.setattr(sampler, "PROGRESS_SECONDS", 1e-4)  # every next call 7 steps or fewer
+    reports = []
+    split = compiled.run(np.arange(N), CONFIG, 5, on_progress=reports.append)
+    for field in sampler.Batch._fields:
+        np.testing.assert_array_equal(getattr(whole, field), getattr(split, field))
+    assert len(reports) > 20
+    assert reports == sorted(reports) and reports[-1] == N
+    assert len(set(reports)) > 5  # the count moves while the chunk runs

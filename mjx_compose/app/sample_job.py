@@ -184,18 +184,21 @@ def _sample(model, controller, n: int, seed: int, folder: pathlib.Path, config, 
               chunk_timeout, "compiling the sampler")
         for i in range(done, n_shards):
             lo, hi = i * config.chunk_size, min((i + 1) * config.chunk_size, n)
-            future = pool.submit(sampler.run, np.arange(lo, hi), config, seed, starts)
+            ended = [0]  # samples of this chunk that have ended, as the sampler reports
+            future = pool.submit(sampler.run, np.arange(lo, hi), config, seed, starts,
+                                 lambda count: ended.__setitem__(0, count))
             batch = _wait(future, bar, f"sampling chunk {i + 1}/{n_shards}", chunk_timeout,
                           f"chunk {i} (samples {lo}-{hi - 1})",
-                          f"shards 0-{i - 1} are valid; " if i else "")
+                          f"shards 0-{i - 1} are valid; " if i else "",
+                          position=lambda: lo + ended[0])
             if writer:
                 dataset.write_shard(folder, i, batch)
             sampled += hi - lo
             outcomes.append(batch.outcome)
             successes += int(np.sum(batch.outcome == SUCCESS))
             if bar is not None:
-                bar.update(hi - lo)
-                bar.set_postfix(success=f"{successes / max(bar.n - done * config.chunk_size, 1):.2f}")
+                _move(bar, hi)
+                bar.set_postfix(success=f"{successes / max(hi - done * config.chunk_size, 1):.2f}")
     finally:
         pool.shutdown(wait=False)
         if bar is not None:
@@ -212,9 +215,10 @@ def _sample(model, controller, n: int, seed: int, folder: pathlib.Path, config, 
             "resumed_shards": done, "out": str(folder), "already_complete": False}
 
 
-def _wait(future, bar, phase: str, timeout: float, what: str, valid: str = ""):
-    """The future's result, refreshing the bar each second with the phase and the time
-    it has taken (the count moves when a chunk is written); `ChunkTimeout` after
+def _wait(future, bar, phase: str, timeout: float, what: str, valid: str = "",
+          position=None):
+    """The future's result, refreshing the bar each second with the phase, the time it
+    has taken and, given `position()`, the samples done so far; `ChunkTimeout` after
     `timeout` s."""
     start = time.perf_counter()
     while True:
@@ -226,7 +230,14 @@ def _wait(future, bar, phase: str, timeout: float, what: str, valid: str = ""):
                 raise ChunkTimeout(f"{what} did not finish within {timeout:.0f} s; {valid}"
                                    f"rerun the same command to resume") from None
         if bar is not None:
+            if position is not None:
+                _move(bar, position())
             bar.set_description(f"{phase}, {time.perf_counter() - start:.0f} s")
+
+
+def _move(bar, position: int) -> None:
+    if position > bar.n:
+        bar.update(position - bar.n)
 
 
 def _progress_bar(total: int, initial: int, enabled: bool):
