@@ -84,6 +84,36 @@ def walk_rows() -> tuple[list[str], dict | None]:
     return rows, env
 
 
+STUNT_HEAD = ["| pre-conditions | seeds | stunts completed % | stopped before the edge m (min-max) |",
+              "| --- | --- | --- | --- |"]
+
+
+def stunt_rows() -> tuple[list[str], dict | None]:
+    env = _read("stunt")
+    if env is None:
+        return [], None
+    r, rows = env["results"], []
+    for label, key in (("manual", "manual"), ("learned-only", "learned_only")):
+        b = r.get(key)
+        if not b:
+            continue
+        stops = [v for v in b["stopped_m_before_edge"] if v is not None]
+        rows.append(f"| {label} | {r['seeds'][0]}-{r['seeds'][1]} | {_pct(b['completed_share'])} "
+                    f"| {min(stops):.2f}-{max(stops):.2f} |")
+    return rows, env
+
+
+def _stunt_caption(env: dict) -> str:
+    runs = env["results"]["manual"]["runs"]
+    return (f"The stunt (planar robot, `mjx-compose run --scenario stunt`, the paper's Fig. 1: "
+            f"sit on a chair on a landing, rise, walk to the stairs and stop, plunge and roll "
+            f"down them, get up), {runs} seeds, each drawing the start's sway, the seat height "
+            "(0.40-0.43 m), the chair's gap (0.15-0.25 m), the distance to the stairs "
+            "(2-3 m), their steps (3-5) and rise (0.12-0.18 m); completed = the four voluntary "
+            "controllers took the figure in turn and it ended upright and balanced; on seeds "
+            "no tuning looked at:")
+
+
 def repertoire_lines(readme: bool) -> list[str]:
     env = _read("repertoire")
     if env is None:
@@ -240,6 +270,9 @@ def readme_block() -> str:
     hand, hand_env = handover_rows("manual")
     walk_table, walk_env = walk_rows()
     walk = [_walk_caption(walk_env), "", *WALK_HEAD, *walk_table, ""] if walk_table else []
+    stunt_table, stunt_env = stunt_rows()
+    stunt = ([_stunt_caption(stunt_env), "", *STUNT_HEAD, *stunt_table, ""]
+             if stunt_table else [])
     learned = []
     if hand:
         learned = ["Learned pre-conditions (`mjx-compose learn --model planar`, "
@@ -255,7 +288,7 @@ def readme_block() -> str:
              "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning, "
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
-             *walk, *repertoire_lines(readme=True), "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
+             *walk, *stunt, *repertoire_lines(readme=True), "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
              *SAMPLER_HEAD, *samp, "",
              "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
              "(largest size per kernel):", "", *SVM_HEAD,
@@ -263,7 +296,7 @@ def readme_block() -> str:
              "Regenerate: `python benchmarks/supervisor.py --runs 300 --first-seed 2000 --out "
              "benchmarks/results/supervisor_2000.json --preconditions "
              "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
-             "runs/planar-learned`, `python benchmarks/walk.py`, "
+             "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
              "`python benchmarks/repertoire.py`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
@@ -307,6 +340,17 @@ def results_page() -> str:
                     for seed, chain in b["failures"].items()]
         if failures:
             out += ["Runs that did not end balanced:", "", *failures[:12], ""]
+    rows, env = stunt_rows()
+    if env is not None:
+        out += ["## The stunt", "", f"`{env.get('command', 'python benchmarks/stunt.py')}` "
+                f"({_machine(env)})", "", _stunt_caption(env), "", *STUNT_HEAD, *rows, ""]
+        failures = [f"- {label}, seed {f['seed']} ({f['layout']['stair_steps']} x "
+                    f"{f['layout']['stair_rise']:.2f} m stairs, {f['layout']['stairs_distance']:.2f}"
+                    f" m ahead): {f['chain']}"
+                    for label in ("manual", "learned_only") if env["results"].get(label)
+                    for f in env["results"][label]["failures"]]
+        if failures:
+            out += ["Stunts not completed:", "", *failures[:12], ""]
     lines = repertoire_lines(readme=False)
     if lines:
         env = _read("repertoire")

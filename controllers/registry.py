@@ -10,6 +10,7 @@ from controllers.default import DefaultController
 from controllers.double_stance_to_crouch import DoubleStanceToCrouch
 from controllers.fall import Fall
 from controllers.kneel_to_crouch import KneelToCrouch
+from controllers.plunge_and_roll import PlungeAndRoll
 from controllers.prone_to_kneel import ProneToKneel
 from controllers.protective_step import ProtectiveStep
 from controllers.sit_to_crouch import SitToCrouch
@@ -25,7 +26,8 @@ REGISTRY: dict[str, dict[str, type]] = {
                "kneel-to-crouch": KneelToCrouch, "fall": Fall,
                "supine-to-kneel": SupineToKneel, "protective-step": ProtectiveStep,
                "double-stance-to-crouch": DoubleStanceToCrouch, "walk": Walk,
-               "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch},
+               "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch,
+               "plunge-and-roll": PlungeAndRoll},
     "skeleton": {"default": DefaultController, "balance": BalanceController},
 }
 

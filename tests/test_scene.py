@@ -112,3 +112,35 @@ def test_stand_to_sit_is_refused_without_a_chair():
     result = json.loads(out.stdout)
     assert [e["kind"] for e in result["events"]].count("refused") == 1
     assert [link["controller"] for link in result["chain"]] == ["balance"]
+
+
+def test_supervisors_in_different_scenes_share_compiled_ticks_and_see_their_own_props():
+    """The props reach the tick as input: a second scene with as many boxes reuses the
+    first one's compiled ticks, and runs exactly as a supervisor compiled for it alone."""
+    from controllers import make_controller
+    from controllers.registry import controller_names
+    from mjx_compose.supervisor import Supervisor, UserCommand, host
+
+    base = load_model("planar")
+    controllers = [make_controller(base, n) for n in controller_names("planar")]
+    low, high = (Scene(stairs(0.3, 4, rise)) for rise in (0.12, 0.18))
+
+    def run(scene):
+        supervisor = Supervisor(with_scene("planar", scene), controllers)
+        qpos, qvel = poses.standing_state(base)
+        qpos = qpos.copy()
+        qpos[1] += scene.boxes[0].z1  # on the landing
+        supervisor.reset(qpos, qvel, [UserCommand(0.2, "plunge-and-roll")])
+        return supervisor, supervisor.run(1.5).arrays()
+
+    first, _ = run(low)
+    shared, arrays = run(high)
+    assert shared._ticks is first._ticks
+    host._SHARED.clear()
+    alone, alone_arrays = run(high)
+    assert alone._ticks is not first._ticks
+    for key in ("active", "manual_margin", "com_pos", "contacts"):
+        np.testing.assert_array_equal(arrays[key], alone_arrays[key])
+    # the figure fell farther down the higher stairs: the props were not the first scene's
+    _, low_arrays = run(low)
+    assert not np.array_equal(low_arrays["com_pos"], arrays["com_pos"])

@@ -394,7 +394,11 @@ def test_every_tick_reads_and_returns_vectors_small_enough_to_run_on_the_calling
     rng = np.random.default_rng(1)
     learned = {name: _random_machine(planar, rng, "rbf", 300, name)
                for name in ("balance", "crouch-to-stand")}
-    for supervisor in (repertoire, Supervisor(planar, repertoire.controllers, learned)):
+    from mjx_compose.scene import Scene, chair, stairs
+
+    stunt = Scene(stairs(2.5, 5, 0.15, landing=4.0) + chair(-0.2, level=0.75))  # 7 props
+    for supervisor in (repertoire, Supervisor(planar, repertoire.controllers, learned),
+                       Supervisor(with_scene("planar", stunt), repertoire.controllers)):
         supervisor.reset(*poses.standing_state(planar))
         for i in range(len(supervisor.names)):
             sensed, state = supervisor._pack_input[i](supervisor.memories[i])

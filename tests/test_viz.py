@@ -71,3 +71,28 @@ def test_a_run_recording_holds_its_hand_over_graph(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     entities = set(rerun.chunk.RrdReader(str(rrd)).store().schema().entity_paths())
     assert {"/repertoire/graph", "/repertoire/hand-overs", "/world/floor"} <= entities
+
+
+def test_a_strobe_picture_draws_each_pose_in_its_controllers_colour_over_the_props(tmp_path):
+    from PIL import Image
+
+    from controllers import poses
+    from mjx_compose.model import load_model, with_scene
+    from mjx_compose.scene import Scene, stairs
+    from viz.strobe import PALETTE, PROP_COLOUR, draw_strobe, key_poses
+
+    planar = load_model("planar")
+    model = with_scene("planar", Scene(stairs(1.0, 3, 0.15)))
+    standing, _ = poses.standing_state(planar)
+    lying, _ = poses.lying_state(planar, face_down=False)
+    lying = lying.copy()
+    lying[0] += 2.0  # beyond the stairs
+    qpos = np.stack([standing, standing, lying])
+    picked = key_poses(qpos, np.array([1, 1, 2]), ["default", "balance", "supine-to-kneel"])
+    assert [name for _, name in picked] == ["balance", "supine-to-kneel"]  # a repeat skipped
+    path = draw_strobe(model, picked, tmp_path / "strobe.png", width=800)
+    pixels = np.asarray(Image.open(path).convert("RGB")).reshape(-1, 3).astype(int)
+    near = lambda colour: np.sum(np.all(np.abs(pixels - colour) <= 2, axis=1))  # noqa: E731
+    assert near(PROP_COLOUR) > 1000  # the stairs
+    for colour in PALETTE[:2]:  # each figure, half transparent over white
+        assert near(np.array(colour) * 150 / 255 + 255 * (1 - 150 / 255)) > 200

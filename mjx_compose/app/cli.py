@@ -81,7 +81,8 @@ def _run_scenario(args) -> int:
         args.rrd, progress=not args.json, push_start=args.push_start,
         push_duration=args.push_duration, learned_only=args.learned_only,
         walk_distance=args.walk_distance, seat_height=args.seat_height,
-        chair_gap=args.chair_gap)
+        chair_gap=args.chair_gap, stairs_distance=args.stairs_distance,
+        stair_steps=args.stair_steps, stair_rise=args.stair_rise)
     _emit(args, result, scenarios.describe(result))
     return 0
 
@@ -350,11 +351,21 @@ def build_parser() -> argparse.ArgumentParser:
                    "active controller to stop (walk does)")
     p.add_argument("--walk-distance", type=checks.positive, default=10.0,
                    help="walk: metres to walk before the scenario asks for a stop")
-    p.add_argument("--seat-height", type=checks.finite, default=0.42,
-                   help="sit-and-rise: the chair's seat height, m (0.3-0.7)")
-    p.add_argument("--chair-gap", type=checks.finite, default=0.2,
-                   help="sit-and-rise: how far behind the ankles the seat's front edge is, m "
-                   "(0-0.5)")
+    p.add_argument("--seat-height", type=checks.finite,
+                   help="sit-and-rise, stunt: the chair's seat height, m (0.3-0.7; default "
+                   "0.42, stunt: the seed draws it)")
+    p.add_argument("--chair-gap", type=checks.finite,
+                   help="sit-and-rise, stunt: how far behind the ankles the seat's front edge "
+                   "is, m (0-0.5; default 0.2, stunt: the seed draws it)")
+    p.add_argument("--stairs-distance", type=checks.finite,
+                   help="plunge, stunt: how far ahead of the ankles the top edge of the stairs "
+                   "is, m (default 0.26, stunt: the seed draws it)")
+    p.add_argument("--stair-steps", type=checks.non_negative_int,
+                   help="plunge, stunt: steps down from the landing (1-12; plunge: 0 for flat "
+                   "ground; default 4, stunt: the seed draws it)")
+    p.add_argument("--stair-rise", type=checks.finite,
+                   help="plunge, stunt: each step's height, m (0.05-0.25; default 0.15, stunt: "
+                   "the seed draws it)")
     p.add_argument("--preconditions", default="manual",
                    help="'manual', or a folder of learned pre-conditions (one per sub-folder, "
                    "as `mjx-compose train` writes them)")

@@ -14,7 +14,17 @@
                  backward sway), the user asks for `walk` at `WALK_COMMAND` s and, once the
                  figure has walked `walk_distance` m, for a stop; with a push force or band,
                  one push (the seed draws its time, `WALK_PUSH_WINDOW`, and direction) while
-                 it walks.
+                 it walks;
+  plunge         standing on the landing of a flight of stairs, the top edge
+                 `stairs_distance` m ahead of the ankles (`stair_steps` 0: flat ground); the
+                 user asks for plunge-and-roll at `PLUNGE_COMMAND` s; the automatic
+                 repertoire gets the figure up from where it lands;
+  stunt          the paper's Fig. 1: on a landing with a chair behind the figure and the
+                 top of the stairs ahead (the seed draws the start's sway, the seat height,
+                 the chair's gap, the distance to the stairs and their steps and rise;
+                 `STUNT_RANGES`), the user (`StuntWatch`) asks it to sit, to rise, to walk
+                 to the stairs and stop short of the edge, and to plunge; it rolls down the
+                 stairs, lands on its back and gets up on its own.
 Every scenario runs the model's whole registered repertoire under the supervisor and
 reports the chain of active controllers and whether the figure ended upright and balanced.
 """
@@ -24,23 +34,31 @@ from __future__ import annotations
 import math
 import pathlib
 import time
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from mjx_compose.app.viewer import rerun_command
 from mjx_compose.errors import UserError, unknown_name
 from mjx_compose.model import Model, load_model, with_scene
-from mjx_compose.scene import NO_SCENE, SEAT_HEIGHT, Box, Scene, chair, figure_clear_of
+from mjx_compose.scene import SEAT_HEIGHT, Box, Scene, chair, figure_clear_of, stairs
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
-SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "sit-and-rise", "walk")
+SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "sit-and-rise", "walk", "plunge",
+             "stunt")
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
 SIT_COMMAND, SIT_SECONDS = 0.5, 4.0  # s
 WALK_COMMAND = 0.5  # s
 WALK_DISTANCE = 10.0  # m
 WALK_PUSH_WINDOW = (2.5, 6.0)  # s: when a push during the walk may come
+PLUNGE_COMMAND = 0.5  # s
+PLUNGE_STAIRS = (4, 0.15, 0.26)  # steps, rise m, top edge ahead of the ankles m
+# The stunt's random variations: (low, high) of each, uniform (steps: whole numbers).
+STUNT_RANGES = {"seat_height": (0.40, 0.43), "chair_gap": (0.15, 0.25),
+                "stairs_distance": (2.0, 3.0), "stair_steps": (3, 5), "stair_rise": (0.12, 0.18)}
+STUNT_SECONDS = 35.0
+PLUNGE_SECONDS = 12.0
 # The walk scenario's default length: the distance at this slow a pace, and time to stop.
 WALK_SLOWEST_PACE, WALK_STOP_SECONDS = 0.5, 5.0  # m/s, s
 # A run holds at most twice this many simulated seconds of its record in memory; older
@@ -58,29 +76,86 @@ def random_push(model: Model, seed: int, band: str | None = None) -> tuple[float
     return force, direction
 
 
-def start_state(model: Model, scenario: str, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+class Layout(NamedTuple):
+    """Where a scenario's props stand (None: the scenario has no such prop)."""
+
+    seat_height: float | None = None  # m
+    chair_gap: float | None = None  # m: the seat's front edge behind the start's ankles
+    stairs_distance: float | None = None  # m: the top edge ahead of the start's ankles
+    stair_steps: int | None = None
+    stair_rise: float | None = None  # m
+
+    @property
+    def level(self) -> float:
+        """The height of the ground the figure starts on (the landing's, with stairs)."""
+        return (self.stair_steps or 0) * (self.stair_rise or 0.0)
+
+
+def scenario_layout(scenario: str, seed: int = 0, seat_height=None, chair_gap=None,
+                    stairs_distance=None, stair_steps=None, stair_rise=None) -> Layout:
+    """The props' layout: the given values; for the rest the scenario's defaults, or for
+    the stunt draws from `seed` (`STUNT_RANGES`)."""
+    given = dict(seat_height=seat_height, chair_gap=chair_gap, stairs_distance=stairs_distance,
+                 stair_steps=stair_steps, stair_rise=stair_rise)
+    if scenario == "sit-and-rise":
+        defaults = dict(seat_height=SEAT_HEIGHT, chair_gap=0.2)
+    elif scenario == "plunge":
+        defaults = dict(zip(("stair_steps", "stair_rise", "stairs_distance"), PLUNGE_STAIRS))
+    elif scenario == "stunt":
+        rng = np.random.default_rng([seed, 3])
+        defaults = {k: int(rng.integers(lo, hi + 1)) if k == "stair_steps"
+                    else float(rng.uniform(lo, hi)) for k, (lo, hi) in STUNT_RANGES.items()}
+    else:
+        defaults = {}
+    values = {k: v if v is not None and k in defaults else defaults.get(k)
+              for k, v in given.items()}
+    for name, value in given.items():
+        if value is not None and name not in defaults:
+            raise UserError(f"--{name.replace('_', '-')} is for the scenarios with that prop "
+                            f"(sit-and-rise and stunt: chair; plunge and stunt: stairs), "
+                            f"not {scenario!r}")
+    if scenario == "stunt" and not values["stair_steps"]:
+        raise UserError("the stunt needs stairs: --stair-steps 1-12")
+    return Layout(**values)
+
+
+def scenario_scene(layout: Layout) -> Scene:
+    """The props of a layout (bad values are refused with the flag to fix)."""
+    boxes = ()
+    if layout.stair_steps:
+        if not (math.isfinite(layout.stairs_distance) and layout.stairs_distance >= FEET_EXTENT[1]):
+            raise UserError(f"--stairs-distance must be at least {FEET_EXTENT[1]} m (the top "
+                            f"edge ahead of the toes), got {layout.stairs_distance}")
+        boxes += stairs(layout.stairs_distance, layout.stair_steps, layout.stair_rise,
+                        landing=layout.stairs_distance + 1.5)
+    if layout.seat_height is not None:
+        gap = layout.chair_gap
+        if not (math.isfinite(gap) and 0.0 <= gap <= 0.5):
+            raise UserError(f"--chair-gap must be 0-0.5 m (the seat's front edge behind the "
+                            f"ankles), got {gap}")
+        boxes += chair(-gap, layout.seat_height, layout.level)
+    scene = Scene(boxes)
+    figure_clear_of(scene, FEET_EXTENT[0], FEET_EXTENT[1], layout.level)
+    return scene
+
+
+def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The scenario's start, standing on ground `level` m high where it stands."""
     from controllers import poses
 
-    if scenario in ("push-recovery", "sit-and-rise"):
-        return poses.standing_state(model)
-    if scenario == "walk":
-        return swaying_state(model, seed)
-    if not model.planar:
+    if scenario in ("push-recovery", "sit-and-rise", "plunge"):
+        qpos, qvel = poses.standing_state(model)
+    elif scenario in ("walk", "stunt"):
+        qpos, qvel = swaying_state(model, seed)
+    elif not model.planar:
         raise UserError(f"scenario {scenario!r} needs the planar robot's get-up repertoire; "
                         "the skeleton has balance and default only")
-    return poses.lying_state(model, face_down=scenario == "getup-prone")
-
-
-def scenario_scene(scenario: str, seat_height: float, chair_gap: float) -> Scene:
-    """The props a scenario places: sit-and-rise's chair; the flat floor otherwise."""
-    if scenario != "sit-and-rise":
-        return NO_SCENE
-    if not (math.isfinite(chair_gap) and 0.0 <= chair_gap <= 0.5):
-        raise UserError(f"--chair-gap must be 0-0.5 m (the seat's front edge behind the "
-                        f"ankles), got {chair_gap}")
-    scene = Scene(chair(-chair_gap, seat_height))
-    figure_clear_of(scene, FEET_EXTENT[0], FEET_EXTENT[1], 0.0)
-    return scene
+    else:
+        return poses.lying_state(model, face_down=scenario == "getup-prone")
+    qpos = qpos.copy()
+    qpos[1 if model.planar else 2] += level
+    return qpos, qvel
 
 
 FEET_EXTENT = (-0.06, 0.21)  # m: heels to toes, the ankles at x = 0 (standing)
@@ -134,6 +209,67 @@ class WalkWatch:
         return out
 
 
+class StuntWatch:
+    """The stunt's user, after every step: asks for stand-to-sit at `SIT_COMMAND` s and
+    for sit-to-crouch `SIT_SECONDS` later; once balance has held `SETTLED` s after that,
+    for walk; once the COM is `stop_before` m short of the top edge, for a stop; once
+    balance has held `SETTLED` s after the stop, for plunge-and-roll. A walk or plunge
+    that was refused, or a walk that ended without its stop (a fall), is asked for again
+    once balance holds again."""
+
+    SETTLED = 1.0  # s
+    RETRY = 4.0  # s after a request that its controller never took up
+    STAGES = ("stand-to-sit", "sit-to-crouch", "walk", "stop", "plunge-and-roll", "done")
+
+    def __init__(self, names: Sequence[str], pelvis_body: int, top_edge: float,
+                 stop_before: float = 1.0):
+        self.names, self.pelvis = list(names), pelvis_body
+        self.top_edge, self.stop_before = top_edge, stop_before
+        self.stage, self.asked, self.asked_at, self.taken_up = 0, {}, 0.0, False
+        self.balanced_since = None
+        self.stopped_at = None  # COM x when the plunge was asked for
+
+    def _ask(self, supervisor: Supervisor, what: str, then: int) -> None:
+        t = float(supervisor.data.time)
+        supervisor.command(UserCommand(t, what))
+        self.asked.setdefault(what, round(t, 3))
+        self.stage, self.asked_at, self.taken_up = then, t, False
+
+    def __call__(self, supervisor: Supervisor) -> None:
+        t, active = supervisor.data.time, self.names[supervisor.active]
+        if active != "balance":
+            self.balanced_since = None
+        elif self.balanced_since is None:
+            self.balanced_since = t
+        settled = self.balanced_since is not None and t - self.balanced_since >= self.SETTLED
+        x = float(supervisor.data.subtree_com[self.pelvis, 0])
+        stage = self.STAGES[self.stage]
+        plunge_at = self.STAGES.index("plunge-and-roll")
+        if active in ("walk", "plunge-and-roll"):
+            self.taken_up = True
+        if stage == "stand-to-sit" and t >= SIT_COMMAND:
+            self._ask(supervisor, stage, self.stage + 1)
+        elif stage == "sit-to-crouch" and t >= SIT_COMMAND + SIT_SECONDS:
+            self._ask(supervisor, stage, self.stage + 1)
+        elif stage == "walk" and settled:
+            self._ask(supervisor, stage, self.stage + 1)
+        elif stage == "stop" and active == "walk" and x >= self.top_edge - self.stop_before:
+            self._ask(supervisor, stage, self.stage + 1)
+        elif stage == "stop" and settled and (self.taken_up or t - self.asked_at > self.RETRY):
+            self._ask(supervisor, "walk", self.stage)
+        elif stage == "plunge-and-roll" and settled:
+            self.stopped_at = x
+            self._ask(supervisor, stage, self.stage + 1)
+        elif stage == "done" and settled and not self.taken_up \
+                and t - self.asked_at > self.RETRY:
+            self._ask(supervisor, "plunge-and-roll", plunge_at + 1)
+
+    def summary(self) -> dict:
+        return {"top_edge_m": round(self.top_edge, 3), "asked": self.asked,
+                "stopped_m_before_edge": None if self.stopped_at is None
+                else round(self.top_edge - self.stopped_at, 3)}
+
+
 FALLEN_PELVIS_HEIGHT = 0.6  # m: a pelvis this low has fallen (standing: 1.03, squat: 0.38)
 
 
@@ -172,6 +308,19 @@ def ended_balanced(record: Record) -> bool:
     return bool(np.all(a["active"][tail] == b) and np.all(a["manual_margin"][tail, b] > 0))
 
 
+STUNT_CHAIN = ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")
+
+
+def stunt_completed(record: Record) -> bool:
+    """The stunt's controllers took the figure in turn (`STUNT_CHAIN`, others between
+    them), and it ended upright and balanced after the plunge."""
+    chain, at = [link["controller"] for link in record.chain()], 0
+    for name in chain:
+        if at < len(STUNT_CHAIN) and name == STUNT_CHAIN[at]:
+            at += 1
+    return at == len(STUNT_CHAIN) and ended_balanced(record)
+
+
 def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push=None,
                        after: float = 0.0) -> tuple[bool, float]:
     """Steps a reset supervisor until balance has been active with its manual
@@ -194,36 +343,44 @@ def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push
     return False, seconds
 
 
-def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float = 10.0,
+def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float | None = None,
                  commands: Sequence[UserCommand] = (), preconditions=None,
                  push_force: float | None = None, push_direction: float | None = None,
                  push_band: str | None = None, rrd=None, progress: bool = False,
                  push_start: float | None = None, push_duration: float = PUSH_DURATION,
                  learned_only: bool = False, walk_distance: float = WALK_DISTANCE,
-                 seat_height: float = SEAT_HEIGHT, chair_gap: float = 0.2
+                 seat_height: float | None = None, chair_gap: float | None = None,
+                 stairs_distance: float | None = None, stair_steps: int | None = None,
+                 stair_rise: float | None = None, keep_record: bool = False
                  ) -> tuple[dict, Record]:
     """`learned_only`: every controller but `default` and the voluntary ones bids on its
     learned margin alone (outside a learned pre-condition's data its controller is not
     eligible); else a manual pre-condition answers there, and for controllers without a
-    learned one. `seconds` None: the scenario's default length."""
+    learned one. `seconds` None: the scenario's default length. The props' values: None
+    for the scenario's default (`scenario_layout`)."""
     from controllers import make_controller
     from controllers.registry import automatic_names, controller_names
 
     load_model(model_name)  # checks the name
     if scenario not in SCENARIOS:
         raise unknown_name("scenario", scenario, SCENARIOS)
-    scene = scenario_scene(scenario, seat_height, chair_gap)
+    layout = scenario_layout(scenario, seed, seat_height, chair_gap, stairs_distance,
+                             stair_steps, stair_rise)
+    scene = scenario_scene(layout)
     model = with_scene(model_name, scene)
     if push_band is not None and push_band not in PUSH_BANDS:
         raise unknown_name("push band", push_band, PUSH_BANDS)
     if not (math.isfinite(walk_distance) and walk_distance > 0):
         raise UserError(f"--walk-distance must be a positive number, got {walk_distance}")
     if seconds is None:
-        seconds = walk_distance_seconds(walk_distance) if scenario == "walk" else 10.0
+        seconds = {"walk": walk_distance_seconds(walk_distance), "plunge": PLUNGE_SECONDS,
+                   "stunt": STUNT_SECONDS}.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
     names = controller_names(model_name)
-    needs = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch")}
+    needs = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch"),
+             "plunge": ("plunge-and-roll",),
+             "stunt": ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")}
     missing = [n for n in needs.get(scenario, ()) if n not in names]
     if missing:
         raise UserError(f"scenario {scenario!r} needs {' and '.join(missing)}; the "
@@ -238,13 +395,15 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
                             f"{', '.join(missing)}")
     supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned,
                             SupervisorConfig(outside_data="no" if learned_only else "manual"))
-    qpos, qvel = start_state(model, scenario, seed)
+    qpos, qvel = start_state(model, scenario, seed, layout.level)
     push, force, direction = None, 0.0, 0.0
     pushed = scenario == "push-recovery" or (scenario == "walk" and (
         push_force is not None or push_band is not None))
     if scenario == "sit-and-rise":
         commands = [UserCommand(SIT_COMMAND, "stand-to-sit"),
                     UserCommand(SIT_COMMAND + SIT_SECONDS, "sit-to-crouch"), *commands]
+    if scenario == "plunge":
+        commands = [UserCommand(PLUNGE_COMMAND, "plunge-and-roll"), *commands]
     if scenario == "walk":
         commands = [UserCommand(WALK_COMMAND, "walk"), *commands]
         if push_start is None:
@@ -260,7 +419,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
                 raise UserError(f"{name} must be a non-negative number, got {value}")
         push = pelvis_push(model, force, direction, push_start, push_duration)
     supervisor.reset(qpos, qvel, commands,
-                     record_window=int(round(RECORD_WINDOW_SECONDS / model.dt)))
+                     record_window=None if keep_record
+                     else int(round(RECORD_WINDOW_SECONDS / model.dt)))
     logger = None
     if rrd is not None:  # streamed as the run goes (the record keeps a bounded window)
         from viz.run_view import RunLogger
@@ -269,8 +429,11 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
                            title=f"{model_name}-{scenario}-{seed}")
     answered = LearnedShare(names, learned)
     supervisor.record.on_flush = answered.counting(None if logger is None else logger.log_steps)
-    watch = (WalkWatch(walk_distance, names.index("walk"), model.pelvis_body)
-             if scenario == "walk" else None)
+    watch = None
+    if scenario == "walk":
+        watch = WalkWatch(walk_distance, names.index("walk"), model.pelvis_body)
+    elif scenario == "stunt":
+        watch = StuntWatch(names, model.pelvis_body, layout.stairs_distance)
     supervisor.warm_up()  # compile first: time the stepping only
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
@@ -282,6 +445,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
     result = {
         "model": model_name, "scenario": scenario, "seed": seed,
         "scene": [box._asdict() for box in scene.boxes],
+        "layout": {k: v for k, v in layout._asdict().items() if v is not None},
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": round(push_start, 3) if pushed else None,
         "push_duration_s": push_duration if pushed else None,
@@ -291,7 +455,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float =
         "chain": record.chain(),
         "events": [e._asdict() for e in record.events],
         "ended_balanced": ended_balanced(record),
-        **({"walk": watch.summary()} if watch is not None else {}),
+        **({scenario: watch.summary()} if watch is not None else {}),
+        **({"stunt_completed": stunt_completed(record)} if scenario == "stunt" else {}),
         "diverged": supervisor.diverged,
         "simulated_s": round(simulated, 3), "wall_s": round(wall, 3),
         "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,
@@ -379,6 +544,15 @@ def describe(result: dict) -> str:
     for event in result["events"]:
         if event["kind"] == "refused":
             lines.append(f"  {event['time']:6.2f} s  refused: {event['text']}")
+    if "stunt" in result:
+        st, lay = result["stunt"], result["layout"]
+        lines.append(f"stunt: seat {lay['seat_height']:.2f} m, stairs {lay['stair_steps']} x "
+                     f"{lay['stair_rise']:.2f} m, {lay['stairs_distance']:.2f} m ahead; asked "
+                     + ", ".join(f"{k} at {v:.1f} s" for k, v in st["asked"].items()))
+        if st["stopped_m_before_edge"] is not None:
+            lines.append(f"stopped {st['stopped_m_before_edge']:.2f} m before the top edge")
+        lines.append("stunt completed (sat, rose, walked, plunged, got up)"
+                     if result["stunt_completed"] else "stunt NOT completed")
     if "walk" in result:
         w = result["walk"]
         lines.append(f"walked {w['distance_m']:g} m in {w['walking_s']:.1f} s "

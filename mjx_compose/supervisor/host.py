@@ -3,6 +3,7 @@ controllers, one jitted tick per step (see the package docstring)."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from typing import Callable, Sequence
@@ -23,9 +24,27 @@ from mjx_compose.supervisor.commands import STOP, UserCommand
 from mjx_compose.supervisor.config import SupervisorConfig, default_config
 from mjx_compose.supervisor.learned import make_bank
 from mjx_compose.supervisor.packing import (InputHead, InputPacker, TickOut, actuated_view,
+                                            terrain_input,
                                             pack_decision, pack_output, tick_layout,
                                             unpack_input, unpack_output)
 from mjx_compose.supervisor.record import Event, Record
+
+
+_SHARED: dict[tuple, dict] = {}
+_SHARED_LIMIT = 32
+
+
+def _shared_programs(model: Model, controllers, preconditions: dict, config, terrain_size: int
+                     ) -> dict:
+    """The compiled ticks (and learned bid) that every supervisor of the same figure,
+    controllers, learned pre-conditions, config and terrain size shares: the props come in
+    as input, so a new scene costs no tracing or compiling. The programs belong to the first
+    such supervisor, which they keep alive; at most `_SHARED_LIMIT` sets are kept."""
+    key = (model.name, terrain_size, tuple(map(id, controllers)),
+           tuple((name, id(p)) for name, p in sorted(preconditions.items())), repr(config))
+    if key not in _SHARED and len(_SHARED) >= _SHARED_LIMIT:
+        _SHARED.pop(next(iter(_SHARED)))
+    return _SHARED.setdefault(key, {"ticks": {}})
 
 
 class Supervisor:
@@ -63,8 +82,13 @@ class Supervisor:
         self._voluntary = [bool(c.voluntary) for c in self.controllers]
         self._sustains = [bool(c.sustains) for c in self.controllers]
         self._priorities = self.priorities.tolist()
-        self._ticks: dict[int, Callable] = {}
-        self._learned_bid = jax.jit(self._learned_bid_impl) if preconditions else None
+        self._terrain = terrain_input(model.terrain)
+        shared = _shared_programs(model, self.controllers, preconditions, self.config,
+                                  len(self._terrain))
+        self._ticks: dict[int, Callable] = shared["ticks"]
+        if preconditions and "learned_bid" not in shared:
+            shared["learned_bid"] = jax.jit(self._learned_bid_impl)
+        self._learned_bid = shared.get("learned_bid")
         # Memories travel flattened inside the tick's input and output vectors. A
         # controller that wins starts from fresh memory (made inside its tick), so until
         # then a blank of the right size stands in.
@@ -84,7 +108,9 @@ class Supervisor:
         """`bid=False` leaves the bid out (eligible all false, winner -1): to time it."""
         model, controller, unravel = self.model, self.controllers[index], self._unravel[index]
         tick = unpack_input(model.mj_model, sensed, flat_state, len(self.names),
-                            len(self._blank_memory[index]))
+                            len(self._blank_memory[index]), len(self._terrain))
+        if len(self._terrain):  # the props come in as input: one program serves every scene
+            model = dataclasses.replace(model, terrain=tick.terrain)
         obs, state = sensing.read(model, tick.mj_state), tick.state
         margins = jnp.stack([jnp.asarray(f(obs, state), jnp.float32)
                              for f in self.margin_fns])  # learned slots: replaced below
@@ -204,8 +230,8 @@ class Supervisor:
         and the tick input packers that read them."""
         self.data = d = data
         self._head = InputHead.blank(len(self.names))
-        self._pack_input = [InputPacker(d, self.model.pelvis_body, self._head, len(m))
-                            for m in self._blank_memory]
+        self._pack_input = [InputPacker(d, self.model.pelvis_body, self._head, len(m),
+                                        self._terrain) for m in self._blank_memory]
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._springs = actuated_view(d.qfrc_applied, self.model.actuated_dofs)
         self._pelvis_force = d.xfrc_applied[self.model.pelvis_body, :3]

@@ -35,6 +35,7 @@ class TickInput(NamedTuple):
     reset: jax.Array  # start from fresh memory
     scores: jax.Array  # (n,) bid scores; -inf: may not bid now
     memory: jax.Array  # the controller's memory, flattened (`ravel_pytree`)
+    terrain: jax.Array  # (rows, 3) the props' surfaces, padded (`terrain_input`); (0, 3) none
 
 
 # A tick takes two vectors and returns one (two with learned pre-conditions), for the
@@ -52,8 +53,24 @@ def _sensed_views(data: mujoco.MjData, pelvis_body: int) -> list[np.ndarray]:
             data.xfrc_applied[pelvis_body, :3]]
 
 
-def _input_sizes(mj: mujoco.MjModel, n: int, memory_size: int) -> tuple[list[int], list[int]]:
-    return [mj.nsensordata, 3, 3, 3], [mj.nq, mj.nv, 1, 1, 1, n, memory_size]
+def _input_sizes(mj: mujoco.MjModel, n: int, memory_size: int, terrain_size: int = 0
+                 ) -> tuple[list[int], list[int]]:
+    return [mj.nsensordata, 3, 3, 3, terrain_size], [mj.nq, mj.nv, 1, 1, 1, n, memory_size]
+
+
+TERRAIN_ROW_BLOCK = 4  # the terrain input pads to a multiple of this many surfaces
+
+
+def terrain_input(terrain: np.ndarray) -> np.ndarray:
+    """A model's terrain (k, 3) as the tick's input: flat, padded with surfaces that lie
+    under no point (x from +inf to -inf) to a multiple of `TERRAIN_ROW_BLOCK` rows, so
+    every scene with as many blocks of props shares one compiled tick; empty without props
+    (the flat floor's tick reads no terrain)."""
+    k = len(terrain)
+    rows = -(-k // TERRAIN_ROW_BLOCK) * TERRAIN_ROW_BLOCK
+    padded = np.tile(np.array([np.inf, -np.inf, 0.0], np.float32), (rows, 1))
+    padded[:k] = terrain
+    return padded.ravel()
 
 
 class InputHead(NamedTuple):
@@ -75,8 +92,10 @@ class InputPacker:
     controller's flat memory)."""
 
     def __init__(self, data: mujoco.MjData, pelvis_body: int, head: InputHead,
-                 memory_size: int):
+                 memory_size: int, terrain: np.ndarray | None = None):
         sensed = _sensed_views(data, pelvis_body)
+        if terrain is not None and terrain.size:
+            sensed.append(terrain)
         self.views = [*sensed, data.qpos, data.qvel, head.values]
         self.buffer = np.empty(sum(v.size for v in self.views) + memory_size, np.float32)
         split = sum(v.size for v in sensed)
@@ -88,14 +107,15 @@ class InputPacker:
 
 
 def unpack_input(mj: mujoco.MjModel, sensed: jax.Array, flat_state: jax.Array, n: int,
-                 memory_size: int) -> TickInput:
-    sensed_sizes, state_sizes = _input_sizes(mj, n, memory_size)
-    sensordata, qfrc_constraint, qacc, force = jnp.split(sensed, np.cumsum(sensed_sizes)[:-1])
+                 memory_size: int, terrain_size: int = 0) -> TickInput:
+    sensed_sizes, state_sizes = _input_sizes(mj, n, memory_size, terrain_size)
+    sensordata, qfrc_constraint, qacc, force, terrain = jnp.split(
+        sensed, np.cumsum(sensed_sizes)[:-1])
     (qpos, qvel, time, time_active, reset, scores,
      memory) = jnp.split(flat_state, np.cumsum(state_sizes)[:-1])
     mj_state = MjState(sensordata, qfrc_constraint, qacc, force[None])
     return TickInput(mj_state, physics.State(qpos, qvel, time[0]), time_active[0],
-                     reset[0] > 0.5, scores, memory)
+                     reset[0] > 0.5, scores, memory, terrain.reshape(-1, 3))
 
 
 def actuated_view(qfrc: np.ndarray, dofs: np.ndarray):
