@@ -98,8 +98,9 @@ def stunt_rows() -> tuple[list[str], dict | None]:
         if not b:
             continue
         stops = [v for v in b["stopped_m_before_edge"] if v is not None]
+        stopped = f"{min(stops):.2f}-{max(stops):.2f}" if stops else "never stopped"
         rows.append(f"| {label} | {r['seeds'][0]}-{r['seeds'][1]} | {_pct(b['completed_share'])} "
-                    f"| {min(stops):.2f}-{max(stops):.2f} |")
+                    f"| {stopped} |")
     return rows, env
 
 
@@ -110,8 +111,8 @@ def _stunt_caption(env: dict) -> str:
             f"down them, get up), {runs} seeds, each drawing the start's sway, the seat height "
             "(0.40-0.43 m), the chair's gap (0.15-0.25 m), the distance to the stairs "
             "(2-3 m), their steps (3-5) and rise (0.12-0.18 m); completed = the four voluntary "
-            "controllers took the figure in turn and it ended upright and balanced; on seeds "
-            "no tuning looked at:")
+            "controllers took the figure in turn, the plunge started on the landing, and it "
+            "ended upright and balanced; on seeds no tuning looked at:")
 
 
 def repertoire_lines(readme: bool) -> list[str]:
@@ -271,8 +272,8 @@ def readme_block() -> str:
     walk_table, walk_env = walk_rows()
     walk = [_walk_caption(walk_env), "", *WALK_HEAD, *walk_table, ""] if walk_table else []
     stunt_table, stunt_env = stunt_rows()
-    stunt = ([_stunt_caption(stunt_env), "", *STUNT_HEAD, *stunt_table, ""]
-             if stunt_table else [])
+    stunt = ([_stunt_caption(stunt_env), "", *STUNT_HEAD, *stunt_table, "",
+              f"![the stunt]({stunt_env['results']['picture']})", ""] if stunt_table else [])
     learned = []
     if hand:
         learned = ["Learned pre-conditions (`mjx-compose learn --model planar`, "
@@ -343,7 +344,8 @@ def results_page() -> str:
     rows, env = stunt_rows()
     if env is not None:
         out += ["## The stunt", "", f"`{env.get('command', 'python benchmarks/stunt.py')}` "
-                f"({_machine(env)})", "", _stunt_caption(env), "", *STUNT_HEAD, *rows, ""]
+                f"({_machine(env)})", "", _stunt_caption(env), "", *STUNT_HEAD, *rows, "",
+                "![the stunt](stunt.png)", ""]
         failures = [f"- {label}, seed {f['seed']} ({f['layout']['stair_steps']} x "
                     f"{f['layout']['stair_rise']:.2f} m stairs, {f['layout']['stairs_distance']:.2f}"
                     f" m ahead): {f['chain']}"

@@ -7,10 +7,11 @@ plunge and roll down them, get up. Writes benchmarks/results/stunt.json.
 Each seed draws the start's sway, the seat height, the chair's gap, the distance to the
 stairs and their steps and rise (`scenarios.STUNT_RANGES`); no tuning looked at these
 seeds (plunge-and-roll's searches ran on plunge layouts and stunt seeds 100-139,
-`tools/tune_plunge.py`). A run
-counts when `stunt_completed`: the four voluntary controllers took the figure in turn and
-it ended upright and balanced. With `--preconditions`, the same seeds run a second time
-with learned pre-conditions only (`--learned-only`).
+`tools/tune_plunge.py`). A run counts when `stunt_completed`: the four voluntary
+controllers took the figure in turn, the plunge was asked for on the landing, and it
+ended upright and balanced. With `--preconditions`, the same seeds run a second time with
+learned pre-conditions only (`--learned-only`). Writes docs/stunt.png, the first seed's
+stunt as one picture.
 """
 
 from __future__ import annotations

@@ -128,10 +128,12 @@ def _initialize_cpu_kernels() -> None:
 
 
 def load_or_export(jitted, specs: Sequence[jax.ShapeDtypeStruct], key: str,
-                   donate_argnums: tuple[int, ...] = ()) -> Callable:
+                   donate_argnums: tuple[int, ...] = (),
+                   compiler_options: dict | None = None) -> Callable:
     """`jitted` (flat arrays in, a flat tuple out) compiled for arguments shaped and
     sharded as `specs`, traced once per `key` on this machine. The arguments at
-    `donate_argnums` are consumed by the call (their buffers may hold its outputs)."""
+    `donate_argnums` are consumed by the call (their buffers may hold its outputs);
+    `compiler_options` go to XLA for this program only."""
     folder = _folder()
     path = folder / f"{key}.jax-exported" if folder else None
     exported = None
@@ -149,7 +151,8 @@ def load_or_export(jitted, specs: Sequence[jax.ShapeDtypeStruct], key: str,
                 _write_atomic(path, exported.serialize())
             except OSError:
                 pass  # a cache that cannot be written only costs the next start its tracing
-    return jax.jit(exported.call, donate_argnums=donate_argnums).lower(*specs).compile()
+    lowered = jax.jit(exported.call, donate_argnums=donate_argnums).lower(*specs)
+    return lowered.compile(compiler_options) if compiler_options else lowered.compile()
 
 
 def _write_atomic(path: pathlib.Path, payload: bytes) -> None:

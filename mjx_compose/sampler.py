@@ -368,13 +368,24 @@ class Sampler:
             budget = jax.ShapeDtypeStruct((), np.int32, sharding=replicated)
             jit_begin, jit_advance = self._jitted
             n_starts = len(self._starts_leaves.kept)
+            options = self._compiler_options()
             begin = program_cache.load_or_export(jit_begin, [index, *start_rows, *params],
-                                                 self._program_key("sampler-begin"))
+                                                 self._program_key("sampler-begin"),
+                                                 compiler_options=options)
             advance = program_cache.load_or_export(
                 jit_advance, [*leaves, index, *params, budget], self._program_key("sampler-advance"),
-                donate_argnums=tuple(range(n_starts, len(leaves))))
+                donate_argnums=tuple(range(n_starts, len(leaves))), compiler_options=options)
             self._compiled = begin, advance
         return self._compiled
+
+    def _compiler_options(self) -> dict | None:
+        """XLA:CPU's fusion emitters build loop fusions from the chains of quaternion
+        products in MJX's kinematics that take most of a 3D figure's step when the program
+        runs on one device; its legacy emitters do not (docs/design.md). The planar figure
+        has no such chains and keeps the default."""
+        if self.model.planar or self.devices[0].platform != "cpu":
+            return None
+        return dict(CPU_3D_COMPILER_OPTIONS)
 
     def _program_key(self, name: str) -> str:
         return program_cache.program_key(
@@ -447,6 +458,7 @@ class _FlatTree:
             for shape in self.shapes])
 
 
+CPU_3D_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 PROGRESS_SECONDS = 1.0  # wall time between progress reports within a chunk
 FIRST_BUDGET = 64  # control steps of the first call of a chunk
 MAX_BUDGET = 1 << 16

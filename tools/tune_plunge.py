@@ -86,7 +86,7 @@ def _score_stunt(args) -> tuple[bool, float]:
     watch = sc.StuntWatch(supervisor.names, model.pelvis_body, layout.stairs_distance)
     supervisor.reset(*sc.start_state(model, "stunt", seed, layout.level))
     record = supervisor.run(sc.STUNT_SECONDS, on_step=watch)
-    done = sc.stunt_completed(record)
+    done = sc.stunt_completed(record, watch)
     return done, float(record.chain()[-1]["start"]) if done else sc.STUNT_SECONDS
 
 

@@ -31,6 +31,7 @@ reports the chain of active controllers and whether the figure ended upright and
 
 from __future__ import annotations
 
+import functools
 import math
 import pathlib
 import time
@@ -275,9 +276,9 @@ FALLEN_PELVIS_HEIGHT = 0.6  # m: a pelvis this low has fallen (standing: 1.03, s
 
 def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
     """Learned pre-conditions from `folder`: one saved pre-condition per sub-folder (or the
-    folder itself), matched to controllers by the controller name they were trained for."""
-    from learning.precondition import load
-
+    folder itself), matched to controllers by the controller name they were trained for.
+    The same files give the same objects (cached), so the runs of one process share their
+    compiled programs instead of compiling the learned bid once per run."""
     folder = pathlib.Path(folder)
     if not folder.is_dir():
         raise UserError(f"--preconditions {folder}: not a folder (or use 'manual')")
@@ -285,9 +286,20 @@ def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
         p for p in folder.iterdir() if (p / "precondition.json").exists())
     if not candidates:
         raise UserError(f"--preconditions {folder}: no learned pre-conditions inside")
+    stamps = tuple((str(p.resolve()), (p / "precondition.json").stat().st_mtime_ns,
+                    (p / "arrays.npz").stat().st_mtime_ns if (p / "arrays.npz").exists()
+                    else 0) for p in candidates)
+    return _load_candidates(model.name, stamps, tuple(names))
+
+
+@functools.lru_cache(maxsize=4)
+def _load_candidates(model_name: str, stamps: tuple, names: tuple) -> dict:
+    from learning.precondition import load
+
+    candidates = [pathlib.Path(path) for path, _, _ in stamps]
     learned = {}
     for path in candidates:
-        pre = load(path, model=model.name)
+        pre = load(path, model=model_name)
         if pre.controller not in names:
             raise UserError(f"{path}: learned for controller {pre.controller!r}, which this "
                             f"model's repertoire does not have")
@@ -311,14 +323,16 @@ def ended_balanced(record: Record) -> bool:
 STUNT_CHAIN = ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")
 
 
-def stunt_completed(record: Record) -> bool:
+def stunt_completed(record: Record, watch: StuntWatch) -> bool:
     """The stunt's controllers took the figure in turn (`STUNT_CHAIN`, others between
-    them), and it ended upright and balanced after the plunge."""
+    them), the plunge was asked for on the landing (not after a fall down the stairs),
+    and the figure ended upright and balanced."""
     chain, at = [link["controller"] for link in record.chain()], 0
     for name in chain:
         if at < len(STUNT_CHAIN) and name == STUNT_CHAIN[at]:
             at += 1
-    return at == len(STUNT_CHAIN) and ended_balanced(record)
+    on_landing = watch.stopped_at is not None and watch.stopped_at < watch.top_edge
+    return at == len(STUNT_CHAIN) and on_landing and ended_balanced(record)
 
 
 def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push=None,
@@ -456,7 +470,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         "events": [e._asdict() for e in record.events],
         "ended_balanced": ended_balanced(record),
         **({scenario: watch.summary()} if watch is not None else {}),
-        **({"stunt_completed": stunt_completed(record)} if scenario == "stunt" else {}),
+        **({"stunt_completed": stunt_completed(record, watch)} if scenario == "stunt" else {}),
         "diverged": supervisor.diverged,
         "simulated_s": round(simulated, 3), "wall_s": round(wall, 3),
         "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,

@@ -31,7 +31,7 @@ from mjx_compose.supervisor.record import Event, Record
 
 
 _SHARED: dict[tuple, dict] = {}
-_SHARED_LIMIT = 32
+_SHARED_LIMIT = 8
 
 
 def _shared_programs(model: Model, controllers, preconditions: dict, config, terrain_size: int
