@@ -84,7 +84,7 @@ def walk_rows() -> tuple[list[str], dict | None]:
     return rows, env
 
 
-STUNT_HEAD = ["| pre-conditions | seeds | stunts completed % | stopped before the edge m (min-max) |",
+STUNT_HEAD = ["| pre-conditions | seeds | stunts completed % | plunged this far before the edge, m (min-max of the completed) |",
               "| --- | --- | --- | --- |"]
 
 
@@ -97,11 +97,23 @@ def stunt_rows() -> tuple[list[str], dict | None]:
         b = r.get(key)
         if not b:
             continue
-        stops = [v for v in b["stopped_m_before_edge"] if v is not None]
-        stopped = f"{min(stops):.2f}-{max(stops):.2f}" if stops else "never stopped"
+        failed = {f["seed"] for f in b["failures"]}
+        stops = [v for seed, v in zip(range(r["seeds"][0], r["seeds"][1] + 1),
+                                      b["stopped_m_before_edge"]) if seed not in failed]
+        stopped = f"{min(stops):.2f}-{max(stops):.2f}" if stops else "-"
         rows.append(f"| {label} | {r['seeds'][0]}-{r['seeds'][1]} | {_pct(b['completed_share'])} "
                     f"| {stopped} |")
     return rows, env
+
+
+def _stunt_learned_note(env: dict) -> list[str]:
+    learned = env["results"].get("learned_only")
+    if not learned or learned["completed_share"] >= 0.95:
+        return []
+    return ["Learned-only: the automatic controllers' learned pre-conditions come from "
+            "push-recovery hand-overs (`learn`), so they do not cover the states the voluntary "
+            "controllers hand over in (after sit-to-crouch's squat nobody is eligible); "
+            "harvesting the voluntary scenarios is open work.", ""]
 
 
 def _stunt_caption(env: dict) -> str:
@@ -273,6 +285,7 @@ def readme_block() -> str:
     walk = [_walk_caption(walk_env), "", *WALK_HEAD, *walk_table, ""] if walk_table else []
     stunt_table, stunt_env = stunt_rows()
     stunt = ([_stunt_caption(stunt_env), "", *STUNT_HEAD, *stunt_table, "",
+              *_stunt_learned_note(stunt_env),
               f"![the stunt]({stunt_env['results']['picture']})", ""] if stunt_table else [])
     learned = []
     if hand:

@@ -39,6 +39,18 @@ def ankle_com_offset(sensors: Sensors, com_gain: float, velocity_gain: float, co
     return jnp.clip(com_gain * error + velocity_gain * sensors.com_vel[0], -limit, limit)
 
 
+def standing_margin(sensors: Sensors, min_height: float, max_tilt_deg: float,
+                    max_speed: float) -> jax.Array:
+    """Standing still: both feet down, the pelvis above `min_height` over the ground,
+    within `max_tilt_deg` of vertical, the COM inside the support and slower than
+    `max_speed`."""
+    return soft_min(sign_margin(both_feet_down(sensors)),
+                    (sensors.pelvis_pos[2] - min_height) / 0.1,
+                    upright_margin(sensors, max_tilt_deg),
+                    sensors.com_margin / 0.03,
+                    (max_speed - horizontal(sensors.com_vel)) / max_speed)
+
+
 def sign_margin(flag, scale: float = 1.0) -> jax.Array:
     """A boolean condition as a margin: +scale when it holds, -scale when not."""
     return jnp.where(flag, scale, -scale).astype(jnp.float32)

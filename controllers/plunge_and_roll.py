@@ -24,12 +24,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 import numpy as np
 
 from controllers import poses
 from controllers.fsm import PoseController, PoseFSM
-from controllers.margins import both_feet_down, horizontal, sign_margin, soft_min, upright_margin
+from controllers.margins import standing_margin
 from controllers.prone_to_kneel import lying_margin
 from mjx_compose.scene import Scene, stairs
 
@@ -115,11 +114,7 @@ class PlungeAndRoll(PoseController):
 
     def pre(self, sensors, state):
         c = self.config
-        return soft_min(sign_margin(both_feet_down(sensors)),
-                        (sensors.pelvis_pos[2] - c.min_height) / 0.1,
-                        upright_margin(sensors, c.max_tilt_deg),
-                        sensors.com_margin / 0.03,
-                        (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed)
+        return standing_margin(sensors, c.min_height, c.max_tilt_deg, c.max_speed)
 
     def post(self, sensors, state, memory=None):
         c = self.config

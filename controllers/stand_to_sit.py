@@ -28,8 +28,8 @@ import numpy as np
 
 from controllers import poses
 from controllers.fsm import PoseController, PoseFSM
-from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, sign_margin,
-                                 soft_min, upright_margin)
+from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, soft_min,
+                                 standing_margin, upright_margin)
 from mjx_compose import fused
 from mjx_compose.scene import Scene, chair
 from mjx_compose.sensors import PROFILE_OFFSETS
@@ -128,11 +128,7 @@ class StandToSit(PoseController):
         c = self.config
         seat = sensors.ground_profile[self._seat_at]
         clear = fused.amax(jnp.abs(fused.take(sensors.ground_profile, self._under_feet)))
-        return soft_min(sign_margin(both_feet_down(sensors)),
-                        (sensors.pelvis_pos[2] - c.min_height) / 0.1,
-                        upright_margin(sensors, c.max_tilt_deg),
-                        sensors.com_margin / 0.03,
-                        (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed,
+        return soft_min(standing_margin(sensors, c.min_height, c.max_tilt_deg, c.max_speed),
                         (seat - c.min_seat) / 0.05, (c.max_seat - seat) / 0.05,
                         (0.02 - clear) / 0.02)
 

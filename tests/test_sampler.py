@@ -96,3 +96,19 @@ def test_a_chunk_split_into_many_calls_gives_the_same_bits_and_reports_progress(
     assert len(reports) > 20
     assert reports == sorted(reports) and reports[-1] == N
     assert len(set(reports)) > 5  # the count moves while the chunk runs
+
+
+def test_a_3d_figures_cpu_programs_compile_without_the_fusion_emitters_that_slow_them():
+    """On one host device the skeleton's sampler ran 5x slower with XLA:CPU's fusion
+    emitters (docs/design.md); the planar robot keeps XLA's defaults."""
+    import types
+
+    import jax
+
+    def options(name):
+        stand_in = types.SimpleNamespace(model=mjx_compose.load_model(name),
+                                         devices=jax.devices())
+        return sampler.Sampler._compiler_options(stand_in)
+
+    assert options("skeleton") == {"xla_cpu_use_fusion_emitters": False}
+    assert options("planar") is None

@@ -24,9 +24,8 @@ from mjx_compose.supervisor.commands import STOP, UserCommand
 from mjx_compose.supervisor.config import SupervisorConfig, default_config
 from mjx_compose.supervisor.learned import make_bank
 from mjx_compose.supervisor.packing import (InputHead, InputPacker, TickOut, actuated_view,
-                                            terrain_input,
-                                            pack_decision, pack_output, tick_layout,
-                                            unpack_input, unpack_output)
+                                            pack_decision, pack_output, terrain_input,
+                                            tick_layout, unpack_input, unpack_output)
 from mjx_compose.supervisor.record import Event, Record
 
 
