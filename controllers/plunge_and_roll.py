@@ -123,7 +123,7 @@ class PlungeAndRoll(PoseController):
 
     def expected(self, sensors, state, memory):
         c = self.config
-        # Tipping backward: the pelvis's up axis leaning back while its front faces up.
+        # Before the tuck the figure must not tip backward (a fall onto its back).
         back = (sensors.up[0] < -np.sin(np.deg2rad(c.max_back_tilt_deg))) \
             & (memory.phase < TUCK)
         return ~back & (memory.elapsed < c.time_limit)
