@@ -115,6 +115,10 @@ class Walk(Controller):
     name = "walk"
     priority = 6.0
     voluntary = True
+    # Alone (sampled, labelled), a walk is a few steps and a stop: success is standing
+    # still again, balanced, without a fall.
+    stop_after = 1.5  # s
+    time_limit = 8.0  # s
 
     @staticmethod
     def default_config():

@@ -38,6 +38,11 @@ class Controller:
     # None: the sampler's `settle_seconds`. A controller whose post-condition is a state it
     # passes through on the way to the next controller (kneel-to-crouch's squat) says so.
     settle_seconds: float | None = None
+    # When it runs alone (sampled, labelled): a controller that goes on until told to stop
+    # (walk) gets the `stop` command `stop_after` s after it takes over, and one that needs
+    # longer than the sampler's `time_limit` to finish declares its own.
+    stop_after: float | None = None
+    time_limit: float | None = None
 
     def __init__(self, model: Model, config=None):
         self.model = model

@@ -226,6 +226,8 @@ class Sampler:
         obs = sensing.read(model, data)
         state = physics.state_of(data)
         t_active = (lane.step - lane.perturb_steps) * model.dt
+        if ctrl.stop_after is not None:
+            memory = select_tree(t_active >= ctrl.stop_after, ctrl.stop(memory), memory)
         command, new_memory = ctrl.act(obs, state, memory, t_active)
         push_command = lane.command._replace(target=lane.command.target + lane.offset)
         command = select_tree(perturbing, push_command, command)
@@ -471,10 +473,11 @@ def _next_budget(budget: int, seconds: float) -> int:
 
 
 def effective_config(controller: Controller, config: SamplerConfig) -> SamplerConfig:
-    """`config` with the controller's own `settle_seconds`, where it declares one."""
-    if controller.settle_seconds is None:
-        return config
-    return dataclasses.replace(config, settle_seconds=controller.settle_seconds)
+    """`config` with the controller's own `settle_seconds` and `time_limit`, where it
+    declares them."""
+    own = {k: getattr(controller, k) for k in ("settle_seconds", "time_limit")
+           if getattr(controller, k) is not None}
+    return dataclasses.replace(config, **own) if own else config
 
 
 def select_tree(pred, on_true, on_false):

@@ -222,7 +222,7 @@ def cmd_learn(args) -> int:
         c.strip() for c in args.controllers.split(",") if c.strip())
     settings = learn_job.LearnSettings(
         model=args.model, controllers=tuple(controllers), rounds=args.rounds, runs=args.runs,
-        first_seed=args.first_seed, n=args.n, seed=args.seed, kernel=args.kernel, C=args.C,
+        stunt_runs=args.stunt_runs, first_seed=args.first_seed, n=args.n, seed=args.seed, kernel=args.kernel, C=args.C,
         target_precision=args.target_precision)
     quiet = lambda *_: None  # noqa: E731
     report = learn_job.run(settings, args.out, overwrite=args.overwrite,
@@ -464,7 +464,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("learn", help="a learned pre-condition for every controller, sampled where the "
             "supervisor hands over",
             description="Each round harvests the states in which a supervisor hands the "
-            "figure to each controller (push-recovery runs; round 1 on manual pre-conditions, "
+            "figure to each controller (push-recovery and, on the planar robot, stunt runs; "
+            "round 1 on manual pre-conditions, "
             "later rounds on the previous round's learned ones alone), samples every "
             "controller from them and its nominal state, and trains the JAX SVM on all rounds' "
             "samples. Writes OUT/preconditions/<controller>/ and OUT/report.md; resumable.")
@@ -477,8 +478,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="harvest-sample-train rounds")
     p.add_argument("--runs", type=checks.positive_int, default=ls.runs,
                    help="push-recovery runs harvested per round")
+    p.add_argument("--stunt-runs", type=checks.non_negative_int, default=ls.stunt_runs,
+                   help="stunt runs harvested per round (planar; 0: none)")
     p.add_argument("--first-seed", type=checks.seed, default=ls.first_seed,
-                   help="round R harvests seeds first-seed + (R-1) * runs onwards")
+                   help="round R harvests seeds first-seed + (R-1) * runs onwards (the stunt: "
+                   "+ (R-1) * stunt-runs)")
     p.add_argument("--n", type=checks.sample_count, default=ls.n,
                    help="samples per controller per round")
     p.add_argument("--seed", type=checks.seed, default=ls.seed,

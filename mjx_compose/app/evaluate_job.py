@@ -52,8 +52,11 @@ def label_on_mjx(model: Model, controller, starts: StartSet, config: SamplerConf
 def label_on_mujoco(model: Model, controller, qpos, qvel, config: SamplerConfig) -> int:
     """The same label from MuJoCo C physics: the supervisor's tick with only `controller`
     active (its `post` and `expected` as the tick computes them)."""
+    from mjx_compose.supervisor.commands import STOP, UserCommand
+
     supervisor = _solo_supervisor(model, controller)
-    supervisor.reset(qpos, qvel, only=controller.name, record_window=64)
+    stop = () if controller.stop_after is None else (UserCommand(controller.stop_after, STOP),)
+    supervisor.reset(qpos, qvel, stop, only=controller.name, record_window=64)
     layout = supervisor.layout
     config = effective_config(controller, config)
     settled, settle = 0, max(int(round(config.settle_seconds / model.dt)), 1)

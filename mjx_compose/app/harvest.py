@@ -1,10 +1,14 @@
 """Hand-over harvesting: the states in which a supervisor hands the figure to each
-controller, captured from push-recovery runs, as start sets for the sampler.
+controller, captured from scenario runs, as start sets for the sampler.
 
 At every moment a controller takes over, the state the bid saw is captured, and so are
 the states `offsets` seconds before and after it (near misses: where the bid could have
-handed over instead). Run `seed` draws its push from band `BANDS[seed % 3]`, so any run of
-consecutive seeds cycles through the bands.
+handed over instead). Push recovery: run `seed` draws its push from band
+`BANDS[seed % 3]`, so any run of consecutive seeds cycles through the bands, and a run
+ends once balanced. The stunt (sit, rise, walk, plunge down stairs, get up; a layout
+drawn from its seed) hands the figure to the voluntary controllers as well, and to the
+automatic ones where they follow them. States captured among props are moved into their
+controller's own scene (`mjx_compose.reframe`); those with no place there are dropped.
 """
 
 from __future__ import annotations
@@ -16,16 +20,17 @@ import numpy as np
 
 from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START
 from mjx_compose.errors import UserError
-from mjx_compose.model import load_model
+from mjx_compose.model import load_model, with_scene
 from mjx_compose.starts import StartSet
 from mjx_compose.supervisor import Supervisor, SupervisorConfig
 
 BANDS = ("small", "medium", "large")
+HARVESTED_SCENARIOS = ("push-recovery", "stunt")
 # The states the evaluation labels: the hand-over and 50/100/200 ms either side.
 EVALUATION_OFFSETS = (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2)
 # For training starts: every 10 ms within 200 ms of a hand-over.
 TRAINING_OFFSETS = tuple(np.round(np.arange(-0.2, 0.2001, 0.01), 3))
-RUN_SECONDS = 10.0  # a run ends when balanced (`HOLD_SECONDS`) or after this long
+RUN_SECONDS = 10.0  # a push-recovery run ends when balanced (`HOLD_SECONDS`) or after this
 HOLD_SECONDS = 0.5
 
 
@@ -35,14 +40,85 @@ class Harvest(NamedTuple):
     seeds: dict  # controller -> (k,) the run each state came from
     handovers: dict  # controller -> hand-overs seen
     runs: int
-    balanced: int  # runs that ended upright and balanced
+    balanced: int  # runs that ended upright and balanced (the stunt: completed)
+    dropped: dict = {}  # controller -> captured states with no place in its own scene
+
+
+class HandoverCapture:
+    """A supervisor's `on_step` hook that captures, at every hand-over to a controller
+    of `names`, the state the bid saw and the states `offsets` s before and after it.
+    `begin(supervisor)` after each reset."""
+
+    def __init__(self, names: Sequence[str], dt: float, offsets: Sequence[float]):
+        self.dt, self.names = dt, list(names)
+        self.shifts = np.round(np.asarray(offsets) / dt).astype(int)
+        self.rows = {n: [] for n in self.names if n != "default"}
+        self.handovers = dict.fromkeys(self.rows, 0)
+        self.seed = 0
+        self.recent = collections.deque(maxlen=int(max(0, -self.shifts.min())) + 1)
+
+    def begin(self, supervisor: Supervisor, seed: int = 0) -> None:
+        self.seed, self.step, self.due, self.active = seed, 0, [], supervisor.active
+        self.recent.clear()
+        self.recent.append(self._state(supervisor))
+
+    @property
+    def waiting(self) -> bool:
+        """Whether captures after a hand-over are still to come."""
+        return bool(self.due)
+
+    def __call__(self, supervisor: Supervisor) -> None:
+        active, self.step = supervisor.active, self.step + 1
+        if active != self.active and self.names[active] in self.rows:
+            name = self.names[active]
+            self.handovers[name] += 1
+            for shift in self.shifts:  # recent[-1] is the state the bid of this step saw
+                if shift <= 0 and -shift < len(self.recent):
+                    self.rows[name].append((*self.recent[-1 + shift], shift * self.dt,
+                                            self.seed))
+                elif shift > 0:
+                    self.due.append((self.step - 1 + shift, name, shift * self.dt))
+        self.active = active
+        state = self._state(supervisor)
+        for item in [d for d in self.due if d[0] == self.step]:
+            self.rows[item[1]].append((*state, item[2], self.seed))
+            self.due.remove(item)
+        self.recent.append(state)
+
+    @staticmethod
+    def _state(supervisor: Supervisor):
+        return supervisor.data.qpos.copy(), supervisor.data.qvel.copy()
+
+    def take(self) -> dict:
+        """The rows captured since the last `take`, per controller."""
+        rows, self.rows = self.rows, {n: [] for n in self.rows}
+        return rows
 
 
 def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = None,
             outside_data: str = "manual", offsets: Sequence[float] = EVALUATION_OFFSETS,
-            progress: bool = False, label: str = "harvesting") -> Harvest:
-    """Runs push recovery under a supervisor (manual pre-conditions, or `preconditions`
+            progress: bool = False, label: str = "harvesting",
+            scenario: str = "push-recovery") -> Harvest:
+    """Runs `scenario` under a supervisor (manual pre-conditions, or `preconditions`
     answering as `outside_data` says) for each seed and collects the hand-over states."""
+    if scenario not in HARVESTED_SCENARIOS:
+        raise UserError(f"cannot harvest scenario {scenario!r}; known: "
+                        f"{', '.join(HARVESTED_SCENARIOS)}")
+    run = _push_recovery_runs if scenario == "push-recovery" else _scenario_runs
+    bar = _bar(progress, len(seeds), label)
+    collected, handovers, balanced = run(model_name, seeds, preconditions, outside_data,
+                                         offsets, bar, scenario)
+    if bar is not None:
+        bar.close()
+    return _assemble(model_name, collected, handovers, len(seeds), balanced, {
+        "kind": "harvest", "scenario": scenario, "seeds": [int(seeds[0]), int(seeds[-1])],
+        "runs": len(seeds), "offsets_s": list(map(float, offsets)),
+        "preconditions": "manual" if not preconditions else "learned",
+        "outside_data": outside_data})
+
+
+def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
+                        scenario):
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.scenarios import pelvis_push, random_push, start_state
@@ -51,69 +127,89 @@ def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = 
     names = controller_names(model_name)
     supervisor = Supervisor(model, [make_controller(model_name, n) for n in names],
                             preconditions or {}, SupervisorConfig(outside_data=outside_data))
-    qpos0, qvel0 = start_state(model, "push-recovery")
+    qpos0, qvel0 = start_state(model, scenario)
     supervisor.reset(qpos0, qvel0)
     supervisor.warm_up()
-    dt = model.dt
-    shifts = np.round(np.asarray(offsets) / dt).astype(int)
-    back = int(max(0, -shifts.min()))
-    collected = {n: [] for n in names if n != "default"}
-    handovers = dict.fromkeys(collected, 0)
+    capture = HandoverCapture(names, model.dt, offsets)
+    collected = {n: [] for n in capture.rows}
     balanced = 0
-    bar = _bar(progress, len(seeds), label)
     for seed in seeds:
         force, direction = random_push(model, seed, BANDS[seed % len(BANDS)])
         push = pelvis_push(model, force, direction)
-        supervisor.reset(qpos0, qvel0, record_window=int(round(1.0 / dt)))
-        balanced += _one_run(supervisor, push, shifts, back, collected, handovers, seed)
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(balanced=f"{balanced}/{bar.n}")
-    if bar is not None:
-        bar.close()
-    return _assemble(model_name, collected, handovers, len(seeds), balanced, {
-        "kind": "harvest", "scenario": "push-recovery", "seeds": [int(seeds[0]), int(seeds[-1])],
-        "runs": len(seeds), "offsets_s": list(map(float, offsets)),
-        "preconditions": "manual" if not preconditions else "learned",
-        "outside_data": outside_data})
+        supervisor.reset(qpos0, qvel0, record_window=int(round(1.0 / model.dt)))
+        capture.begin(supervisor, seed)
+        balanced += _one_run(supervisor, push, capture)
+        for name, rows in capture.take().items():
+            collected[name] += rows
+        _tick(bar, balanced)
+    return collected, capture.handovers, balanced
 
 
-def _one_run(supervisor, push, shifts, back, collected, handovers, seed) -> bool:
+def _one_run(supervisor, push, capture: HandoverCapture) -> bool:
     """Steps one reset run, capturing hand-over states. Returns whether it ended balanced."""
-    names, dt = supervisor.names, supervisor.model.dt
-    balance = names.index("balance")
-    recent = collections.deque(maxlen=back + 1)  # the states the last steps' ticks saw
-    due = []  # (step, controller, offset) captures still to come
-    held, steps = 0, int(round(RUN_SECONDS / dt))
-    settled_after = PUSH_START + PUSH_DURATION + HOLD_SECONDS
-    for step in range(steps):
+    dt, balance = supervisor.model.dt, supervisor.names.index("balance")
+    held, settled_after = 0, PUSH_START + PUSH_DURATION + HOLD_SECONDS
+    for _ in range(int(round(RUN_SECONDS / dt))):
         supervisor.force = push(supervisor.data.time)
-        state = (supervisor.data.qpos.copy(), supervisor.data.qvel.copy())
-        recent.append(state)
-        for item in [d for d in due if d[0] == step]:
-            collected[item[1]].append((*state, item[2], seed))
-            due.remove(item)
-        before = supervisor.active
         supervisor.step()
         if supervisor.diverged:
             return False
-        after = supervisor.active
-        if after != before and names[after] in collected:
-            name = names[after]
-            handovers[name] += 1
-            for shift in shifts:
-                if shift <= 0 and -shift < len(recent):
-                    collected[name].append((*recent[-1 + shift], shift * dt, seed))
-                elif shift > 0:
-                    due.append((step + shift, name, shift * dt))
-        holding = after == balance and supervisor.manual_margins[balance] > 0
+        capture(supervisor)
+        holding = supervisor.active == balance and supervisor.manual_margins[balance] > 0
         held = held + 1 if holding else 0
-        if held * dt >= HOLD_SECONDS and not due and supervisor.data.time > settled_after:
+        if held * dt >= HOLD_SECONDS and not capture.waiting \
+                and supervisor.data.time > settled_after:
             return True
     return False
 
 
+def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar, scenario):
+    """Whole scenario runs (`run_scenario`), each state moved into its controller's own
+    scene."""
+    from controllers import make_controller
+    from controllers.registry import controller_names
+    from mjx_compose.app.scenarios import run_scenario
+    from mjx_compose.reframe import reframe
+
+    base = load_model(model_name)
+    names = controller_names(model_name)
+    scenes = {n: make_controller(model_name, n).nominal_scene() for n in names}
+    targets = {n: base if s is None else with_scene(model_name, s) for n, s in scenes.items()}
+    capture = HandoverCapture(names, base.dt, offsets)
+    collected = {n: [] for n in capture.rows}
+    dropped = dict.fromkeys(capture.rows, 0)
+    balanced = 0
+    for seed in seeds:
+        result, _ = run_scenario(model_name, scenario, seed, preconditions=preconditions,
+                                 learned_only=outside_data == "no", capture=capture)
+        source = with_scene(model_name, _scene_of(result))
+        for name, rows in capture.take().items():
+            for qpos, qvel, offset, run_seed in rows:
+                moved = reframe(source, targets[name], qpos, qvel)
+                if moved is None:
+                    dropped[name] += 1
+                else:
+                    collected[name].append((*moved, offset, run_seed))
+        balanced += bool(result.get("stunt_completed", result["ended_balanced"]))
+        _tick(bar, balanced)
+    capture.handovers["_dropped"] = dropped
+    return collected, capture.handovers, balanced
+
+
+def _scene_of(result: dict):
+    from mjx_compose.scene import Box, Scene
+
+    return Scene(tuple(Box(**b) for b in result["scene"]))
+
+
+def _tick(bar, balanced: int) -> None:
+    if bar is not None:
+        bar.update(1)
+        bar.set_postfix(balanced=f"{balanced}/{bar.n}")
+
+
 def _assemble(model_name, collected, handovers, runs, balanced, source) -> Harvest:
+    dropped = handovers.pop("_dropped", {})
     starts, offsets, seeds = {}, {}, {}
     for name, rows in collected.items():
         if not rows:
@@ -123,7 +219,7 @@ def _assemble(model_name, collected, handovers, runs, balanced, source) -> Harve
                                 model_name, {**source, "controller": name})
         offsets[name] = np.round(np.asarray(offset, np.float64), 4)
         seeds[name] = np.asarray(seed, np.int64)
-    return Harvest(starts, offsets, seeds, handovers, runs, balanced)
+    return Harvest(starts, offsets, seeds, handovers, runs, balanced, dropped)
 
 
 def require_handovers(result: Harvest, names: Sequence[str]) -> None:

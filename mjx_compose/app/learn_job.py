@@ -2,10 +2,12 @@
 sampled where the supervisor hands over (docs/design.md, "Learning where the chain hands
 over").
 
-Each round harvests hand-over states from push-recovery runs (round 1 under manual
-pre-conditions, later rounds under the previous round's learned pre-conditions alone),
-samples each controller from them (plus its nominal state, where it has one) with a short
-perturbation, and trains the JAX SVM on every round's samples so far. The folder:
+Each round harvests hand-over states from push-recovery runs and, on a model with the
+voluntary repertoire, from stunt runs (sit, rise, walk, plunge down stairs, get up; round
+1 under manual pre-conditions, later rounds under the previous round's learned
+pre-conditions alone), samples each controller from them (plus its nominal state, where it
+has one) with a short perturbation, among its own props (`Controller.nominal_scene`), and
+trains the JAX SVM on every round's samples so far. The folder:
 
     OUT/learn.json                     the settings (a rerun with others is refused)
     OUT/round-R/harvest.json           hand-overs and runs of round R
@@ -54,6 +56,7 @@ class LearnSettings:
     controllers: tuple
     rounds: int = 2
     runs: int = 100  # push-recovery runs harvested per round
+    stunt_runs: int = 40  # stunt runs harvested per round (a model with the stunt's controllers)
     first_seed: int = 0  # round R harvests seeds first_seed + (R-1)*runs ...
     n: int = 2048  # samples per controller per round
     seed: int = 0  # sampler seed of round 1 (round R: seed + R - 1)
@@ -68,12 +71,17 @@ class LearnSettings:
 
 
 def learnable(model_name: str) -> list[str]:
-    """Every controller that bids on its own but `default` (which takes the figure when
-    nobody else may): push recovery hands the figure over to these. A voluntary controller
-    (walk) is handed the figure on command, in scenarios this job does not harvest."""
-    from controllers.registry import automatic_names
+    """Every controller but `default` (which takes the figure when nobody else may)."""
+    from controllers.registry import controller_names
 
-    return [n for n in automatic_names(model_name) if n != "default"]
+    return [n for n in controller_names(model_name) if n != "default"]
+
+
+def stunt_harvested(model_name: str) -> bool:
+    """Whether the model has the stunt's controllers, so `learn` harvests stunt runs."""
+    from mjx_compose.app.scenarios import STUNT_CONTROLLERS
+
+    return set(STUNT_CONTROLLERS) <= set(learnable(model_name))
 
 
 def check_settings(settings: LearnSettings) -> None:
@@ -91,6 +99,8 @@ def check_settings(settings: LearnSettings) -> None:
     for name in ("rounds", "runs", "n"):
         if getattr(settings, name) < 1:
             raise UserError(f"--{name} must be at least 1, got {getattr(settings, name)}")
+    if settings.stunt_runs < 0:
+        raise UserError(f"--stunt-runs must be at least 0, got {settings.stunt_runs}")
     SamplerConfig(**settings.sampler).validate()
 
 
@@ -214,20 +224,30 @@ def _from_own_handover(folder: pathlib.Path, tags) -> "np.ndarray":
     return (tags[index % len(tags)] == "own")[kept]
 
 
+@functools.cache
+def _scene_of(model_name: str, controller_name: str):
+    from controllers import make_controller
+
+    return make_controller(model_name, controller_name).nominal_scene()
+
+
 def _start_set(model, controller, harvested: dict, seed: int) -> StartSet | None:
     return _start_rows(model, controller, harvested, seed)[0]
 
 
 def _start_rows(model, controller, harvested: dict, seed: int):
-    """(start set, the group of each of its rows): `START_CAPACITY` start states for `controller`: its own hand-over states of the
-    round, the other controllers', and its nominal state, in `START_SHARES` (renormalized
+    """(start set, the group of each of its rows): `START_CAPACITY` start states for
+    `controller`: its own hand-over states of the round, the other controllers' that are
+    sampled among the same props, and its nominal state, in `START_SHARES` (renormalized
     over the groups it has), each group's states cycled to fill its share, in an order
     shuffled by `seed` so that any number of samples keeps the shares."""
     groups = {}
     own = harvested.get(controller.name)
     if own is not None:
         groups["own"] = own
-    others = [s for name, s in sorted(harvested.items()) if name != controller.name]
+    scene = controller.nominal_scene()
+    others = [s for name, s in sorted(harvested.items()) if name != controller.name
+              and _scene_of(model.name, name) == scene]
     if others:
         groups["others"] = functools.reduce(StartSet.joined, others)
     if controller.nominal_state(model) is not None:
@@ -252,7 +272,8 @@ def _start_rows(model, controller, harvested: dict, seed: int):
 
 
 def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say) -> dict:
-    """Round `r`'s hand-over states per controller, harvested once and kept on disk."""
+    """Round `r`'s hand-over states per controller, harvested once and kept on disk: from
+    push-recovery runs and, where the model has the stunt's controllers, stunt runs."""
     from mjx_compose.app.harvest import TRAINING_OFFSETS, harvest
     from mjx_compose.app.scenarios import load_preconditions
 
@@ -263,31 +284,49 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
         meta = json.loads(summary.read_text())
         return {name: load_starts(folder / "starts" / f"{name}.npz", model)
                 for name in meta["controllers_with_states"]}
-    seeds = range(settings.first_seed + (r - 1) * settings.runs,
-                  settings.first_seed + r * settings.runs)
     learned = None
     if r > 1:
         from controllers.registry import controller_names
 
         learned = load_preconditions(model, out / f"round-{r - 1}" / "preconditions",
                                      controller_names(settings.model))
+    every = set(learned or ()) >= set(learnable(settings.model))
+    plans = [("push-recovery", settings.runs, settings.first_seed, "no")]
+    if settings.stunt_runs and stunt_harvested(settings.model):
+        # Alone only with every controller learned: the stunt asks for all of them.
+        plans.append(("stunt", settings.stunt_runs, settings.first_seed, "no" if every
+                      else "manual"))
     began = time.perf_counter()
-    say(f"round {r}/{settings.rounds}: harvesting hand-overs from {settings.runs} push-recovery "
-        f"runs (seeds {seeds[0]}-{seeds[-1]}, "
-        f"{'manual pre-conditions' if learned is None else 'learned pre-conditions only'})")
-    result = harvest(settings.model, seeds, learned, "manual" if learned is None else "no",
-                     TRAINING_OFFSETS, progress=progress, label=f"round {r}: harvesting")
-    for name, starts in result.starts.items():
-        starts.save(folder / "starts" / f"{name}.npz")
+    parts, runs = [], {}
+    for scenario, count, first, outside in plans:
+        seeds = range(first + (r - 1) * count, first + r * count)
+        outside = "manual" if learned is None else outside
+        say(f"round {r}/{settings.rounds}: harvesting hand-overs from {count} {scenario} "
+            f"runs (seeds {seeds[0]}-{seeds[-1]}, " + {
+                "manual": "manual pre-conditions" if learned is None
+                else "learned pre-conditions, manual outside their data",
+                "no": "learned pre-conditions only"}[outside] + ")")
+        result = harvest(settings.model, seeds, learned, outside, TRAINING_OFFSETS,
+                         progress=progress, label=f"round {r}: {scenario}", scenario=scenario)
+        say(f"  {result.balanced}/{result.runs} runs " + ("completed the stunt" if scenario ==
+            "stunt" else "ended balanced") + "; hand-overs: "
+            + ", ".join(f"{n} {c}" for n, c in result.handovers.items() if c))
+        parts.append(result)
+        runs[scenario] = {"runs": result.runs, "balanced": result.balanced,
+                          "handovers": result.handovers, "dropped": result.dropped}
+    starts = {}
+    for result in parts:
+        for name, part in result.starts.items():
+            starts[name] = part if name not in starts else starts[name].joined(part)
+    for name, part in starts.items():
+        part.save(folder / "starts" / f"{name}.npz")
     folder.mkdir(parents=True, exist_ok=True)
     summary.write_text(json.dumps({
-        "runs": result.runs, "balanced": result.balanced, "handovers": result.handovers,
+        "runs": sum(p.runs for p in parts), "scenarios": runs,
         "wall_s": round(time.perf_counter() - began, 1),
-        "controllers_with_states": sorted(result.starts),
-        "states": {n: s.count for n, s in result.starts.items()}}, indent=2) + "\n")
-    say(f"  {result.balanced}/{result.runs} runs ended balanced; hand-overs: "
-        + ", ".join(f"{n} {c}" for n, c in result.handovers.items()))
-    return result.starts
+        "controllers_with_states": sorted(starts),
+        "states": {n: s.count for n, s in starts.items()}}, indent=2) + "\n")
+    return starts
 
 
 def report_table(report: dict) -> str:

@@ -12,7 +12,7 @@ import numpy as np
 
 from mjx_compose import dataset, program_cache
 from mjx_compose.errors import UserError
-from mjx_compose.model import load_model
+from mjx_compose.model import load_model, with_scene
 from mjx_compose.sampler import DIVERGED, SUCCESS, SamplerConfig, feature_names, sampler_for
 from mjx_compose.starts import StartSet, check as check_starts, load as load_starts
 
@@ -29,7 +29,7 @@ class ChunkTimeout(RuntimeError):
 
 def _identity(meta: dict) -> dict:
     keys = ("format", "model", "model_sha256", "controller", "controller_code", "seed", "n",
-            "config", "chunk_size", "feature_names", "starts")
+            "config", "chunk_size", "feature_names", "starts", "scene")
     return {k: meta.get(k) for k in keys}
 
 
@@ -118,11 +118,14 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         config: SamplerConfig, overwrite: bool = False, progress: bool = True,
         chunk_timeout: float = DEFAULT_CHUNK_TIMEOUT, starts=None) -> dict:
     """`starts`: a `StartSet` (or the path of one) to perturb from; default the
-    controller's nominal state."""
+    controller's nominal state. A controller whose nominal state needs props (a chair) is
+    sampled among them (`Controller.nominal_scene`)."""
     from controllers import make_controller
 
-    model = load_model(model_name)
+    base = load_model(model_name)
     controller = make_controller(model_name, controller_name)
+    scene = controller.nominal_scene()
+    model = base if scene is None else with_scene(model_name, scene)
     if n < 1:
         raise UserError(f"--n must be at least 1, got {n}")
     config.validate()
@@ -134,7 +137,8 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
     folder = pathlib.Path(out)
     n_shards = -(-n // config.chunk_size)
     meta = {
-        "format": dataset.FORMAT, "model": model_name, "model_sha256": model.xml_sha256,
+        "format": dataset.FORMAT, "model": model_name, "model_sha256": base.xml_sha256,
+        "scene": None if scene is None else [box._asdict() for box in scene.boxes],
         "controller": controller_name, "controller_code": controller_code(controller),
         "seed": seed, "n": n,
         "feature_names": feature_names(model), "config": config.to_dict(),

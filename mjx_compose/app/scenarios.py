@@ -92,6 +92,12 @@ class Layout(NamedTuple):
         return (self.stair_steps or 0) * (self.stair_rise or 0.0)
 
 
+STUNT_CONTROLLERS = ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")
+# The voluntary controllers each scenario asks for.
+SCENARIO_CONTROLLERS = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch"),
+                        "plunge": ("plunge-and-roll",), "stunt": STUNT_CONTROLLERS}
+
+
 def scenario_layout(scenario: str, seed: int = 0, seat_height=None, chair_gap=None,
                     stairs_distance=None, stair_steps=None, stair_rise=None) -> Layout:
     """The props' layout: the given values; for the rest the scenario's defaults, or for
@@ -365,13 +371,13 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
                  learned_only: bool = False, walk_distance: float = WALK_DISTANCE,
                  seat_height: float | None = None, chair_gap: float | None = None,
                  stairs_distance: float | None = None, stair_steps: int | None = None,
-                 stair_rise: float | None = None, keep_record: bool = False
-                 ) -> tuple[dict, Record]:
-    """`learned_only`: every controller but `default` and the voluntary ones bids on its
-    learned margin alone (outside a learned pre-condition's data its controller is not
-    eligible); else a manual pre-condition answers there, and for controllers without a
-    learned one. `seconds` None: the scenario's default length. The props' values: None
-    for the scenario's default (`scenario_layout`)."""
+                 stair_rise: float | None = None, keep_record: bool = False,
+                 capture=None) -> tuple[dict, Record]:
+    """`learned_only`: every controller but `default` bids on its learned margin alone
+    (outside a learned pre-condition's data its controller is not eligible); else a manual pre-condition answers there, and for controllers without a
+    learned one. `preconditions`: a folder, or controller -> `Precondition`. `seconds`
+    None: the scenario's default length. The props' values: None for the scenario's
+    default (`scenario_layout`). `capture`: a `harvest.HandoverCapture` to feed."""
     from controllers import make_controller
     from controllers.registry import automatic_names, controller_names
 
@@ -392,21 +398,20 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
     names = controller_names(model_name)
-    needs = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch"),
-             "plunge": ("plunge-and-roll",),
-             "stunt": ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")}
-    missing = [n for n in needs.get(scenario, ()) if n not in names]
+    missing = [n for n in SCENARIO_CONTROLLERS.get(scenario, ()) if n not in names]
     if missing:
         raise UserError(f"scenario {scenario!r} needs {' and '.join(missing)}; the "
                         f"{model_name} model's repertoire is {', '.join(names)}")
-    learned = {} if preconditions in (None, "manual") else load_preconditions(
-        model, preconditions, names)
+    learned = {} if preconditions in (None, "manual") else dict(preconditions) \
+        if isinstance(preconditions, dict) else load_preconditions(model, preconditions, names)
     if learned_only:
-        missing = [n for n in automatic_names(model_name) if n != "default" and n not in learned]
+        wanted = [n for n in automatic_names(model_name) if n != "default"] + list(
+            SCENARIO_CONTROLLERS.get(scenario, ()))
+        missing = [n for n in wanted if n not in learned]
         if missing:
             raise UserError(f"--learned-only needs a learned pre-condition for every controller "
-                            f"that bids on its own but default; {preconditions} has none for "
-                            f"{', '.join(missing)}")
+                            f"that bids on its own but default, and for those the scenario "
+                            f"asks for; {preconditions} has none for {', '.join(missing)}")
     supervisor = Supervisor(model, [make_controller(model_name, n) for n in names], learned,
                             SupervisorConfig(outside_data="no" if learned_only else "manual"))
     qpos, qvel = start_state(model, scenario, seed, layout.level)
@@ -449,9 +454,13 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     elif scenario == "stunt":
         watch = StuntWatch(names, model.pelvis_body, layout.stairs_distance)
     supervisor.warm_up()  # compile first: time the stepping only
+    on_step = watch
+    if capture is not None:
+        capture.begin(supervisor, seed)
+        on_step = capture if watch is None else _both(watch, capture)
     bar = _progress(progress, seconds, model)
     start = time.perf_counter()
-    record = supervisor.run(seconds, push, bar, on_step=watch)
+    record = supervisor.run(seconds, push, bar, on_step=on_step)
     wall = time.perf_counter() - start
     if bar is not None:
         bar.close()
@@ -478,6 +487,13 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     if logger is not None:
         result["rrd"] = str(logger.close(record, result["ended_balanced"]))
     return result, record
+
+
+def _both(first, then):
+    def on_step(supervisor):
+        first(supervisor)
+        then(supervisor)
+    return on_step
 
 
 class LearnedShare:
