@@ -85,8 +85,9 @@ class StartSet(NamedTuple):
         os.replace(tmp, path)
 
 
-def check(starts: StartSet, model: Model) -> StartSet:
-    """`starts` as float32 arrays that fit `model`; `UserError` (one line) otherwise."""
+def check(starts: StartSet, model: Model, capacity: int | None = START_CAPACITY) -> StartSet:
+    """`starts` as float32 arrays that fit `model` (and, but for `capacity` None, a
+    sampler: at most `capacity` states); `UserError` (one line) otherwise."""
     mj = model.mj_model
     qpos, qvel = np.asarray(starts.qpos, np.float32), np.asarray(starts.qvel, np.float32)
     if starts.model != model.name:
@@ -97,7 +98,7 @@ def check(starts: StartSet, model: Model) -> StartSet:
                         f"{model.name!r} needs (k, {mj.nq}) positions and (k, {mj.nv}) velocities")
     if len(qpos) == 0:
         raise UserError("the start set holds no states")
-    if len(qpos) > START_CAPACITY:
+    if capacity is not None and len(qpos) > capacity:
         raise UserError(f"the start set holds {len(qpos)} states; a sampler takes at most "
                         f"{START_CAPACITY}")
     if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
@@ -105,8 +106,9 @@ def check(starts: StartSet, model: Model) -> StartSet:
     return starts._replace(qpos=qpos, qvel=qvel)
 
 
-def load(path, model: Model) -> StartSet:
-    """A saved start set, checked against `model`; `UserError` (one line) when it is not."""
+def load(path, model: Model, capacity: int | None = START_CAPACITY) -> StartSet:
+    """A saved start set, checked against `model` (`check`); `UserError` (one line) when
+    it is not."""
     path = pathlib.Path(path)
     try:
         with np.load(path, allow_pickle=False) as f:
@@ -121,6 +123,6 @@ def load(path, model: Model) -> StartSet:
         raise UserError(f"{path}: not a start set (format {FORMAT!r} expected)")
     starts = StartSet(qpos, qvel, str(meta.get("model")), dict(meta.get("source") or {}))
     try:
-        return check(starts, model)
+        return check(starts, model, capacity)
     except UserError as err:
         raise UserError(f"{path}: {err}") from None

@@ -94,6 +94,13 @@ def test_a_start_set_reads_back_and_a_bad_one_is_refused(tmp_path, planar, balan
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(UserError, match="not a start set"):
         load_starts(tmp_path / "junk.npz", planar)
+    # A harvest may hold more states than a sampler takes: it reads back whole for `learn`.
+    many = starts._replace(qpos=np.resize(starts.qpos, (5000, starts.qpos.shape[1])),
+                           qvel=np.resize(starts.qvel, (5000, starts.qvel.shape[1])))
+    many.save(tmp_path / "many.npz")
+    with pytest.raises(UserError, match="at most 4096"):
+        load_starts(tmp_path / "many.npz", planar)
+    assert load_starts(tmp_path / "many.npz", planar, capacity=None).count == 5000
 
 
 def test_sample_from_a_start_set_of_another_model_exits_2_and_writes_nothing(
@@ -191,7 +198,10 @@ def test_learn_and_evaluate_refuse_bad_input_before_any_work(tmp_path, capsys, p
         (["learn", "--model", "planar", "--controllers", "default", "--out", str(out)],
          "unknown controller 'default' for model 'planar'; learnable: balance"),
         (["learn", "--model", "planar", "--runs", "0", "--out", str(out)], "at least 1"),
+        (["learn", "--model", "planar", "--stunt-runs", "-1", "--out", str(out)], "at least 0"),
         (["evaluate", "--preconditions", str(tmp_path / "none")], "--preconditions"),
+        (["evaluate", "--preconditions", str(tmp_path / "some"), "--scenario", "walk"],
+         "unknown --scenario 'walk'; known: push-recovery, stunt"),
         (["evaluate", "--preconditions", str(tmp_path), "--runs", "5"],
          "no learned pre-conditions inside"),
         (["run", "--scenario", "push-recovery", "--learned-only"],
@@ -208,8 +218,8 @@ def test_learn_and_evaluate_refuse_bad_input_before_any_work(tmp_path, capsys, p
 def _tiny_settings(**changes) -> learn_job.LearnSettings:
     config = dataclasses.replace(learn_job.default_sampler_config(), chunk_size=64,
                                  time_limit=2.0)
-    settings = learn_job.LearnSettings("planar", ("balance",), rounds=2, runs=3, n=64,
-                                       sampler=config.to_dict())
+    settings = learn_job.LearnSettings("planar", ("balance",), rounds=2, runs=3, stunt_runs=1,
+                                       n=64, sampler=config.to_dict())
     return dataclasses.replace(settings, **changes)
 
 
@@ -221,7 +231,10 @@ def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys)
     assert row["controller"] == "balance" and row["samples"] == 128  # two rounds of 64
     assert (out / "preconditions" / "balance" / "precondition.json").is_file()
     second = json.loads((out / "round-2" / "harvest.json").read_text())
-    assert second["runs"] == 3 and second["handovers"]["balance"] >= 3
+    runs = second["scenarios"]
+    assert runs["push-recovery"]["runs"] == 3 and runs["push-recovery"]["handovers"]["balance"] >= 3
+    # The stunt hands balance the figure after the walk and the get-ups too.
+    assert runs["stunt"]["runs"] == 1 and runs["stunt"]["handovers"]["balance"] >= 2
     data = out / "round-2" / "data" / "balance"
     meta = json.loads((data / "meta.json").read_text())
     source = meta["starts"]["source"]  # its own hand-overs, the others' and its nominal state

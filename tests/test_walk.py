@@ -2,8 +2,6 @@
 
 import json
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -53,22 +51,15 @@ def test_bad_walk_input_exits_2_with_one_line(args, message):
     assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
 
 
-def test_walk_runs_batched_under_vmap_as_the_sampler_runs_it(planar):
-    """The same controller, vmapped over perturbed starts in MJX: a gentle sway walks off
-    (a foot leaves the floor, then lands again: the legs swap)."""
+def test_sampled_alone_a_walk_steps_off_stops_on_its_own_and_is_labelled_a_success(planar):
+    """The sampler runs walk batched in MJX and sends it the stop `stop_after` s in: from
+    its nominal state and gentle pushes it walks, stops and stands (success), and the
+    label takes longer than the stop's delay."""
     from controllers import make_controller
-    from mjx_compose.rollout import simulate
+    from mjx_compose import sampler
 
     walk = make_controller(planar, "walk")
-    qpos, qvel = walk.nominal_state(planar)
-    rates = jnp.asarray([-0.05, 0.0, 0.05], jnp.float32)
-
-    @jax.jit
-    def run(rate):
-        v = jnp.asarray(qvel, jnp.float32).at[2].set(rate)
-        return simulate(planar, walk, qpos, v, int(1.5 / planar.dt))
-
-    trace = jax.device_get(jax.vmap(run)(rates))
-    assert np.all(trace.finite) and np.all(trace.expected)
-    assert np.all(trace.com_pos[:, -1, 0] - trace.com_pos[:, 0, 0] > 0.2)  # it went forward
-    assert not np.any(trace.post)  # walking, not stopped
+    config = sampler.SamplerConfig(chunk_size=8, max_force=20.0, max_target_offset=0.02)
+    batch = sampler.sample(planar, walk, 8, 0, config)
+    assert np.all(batch.outcome == sampler.SUCCESS)
+    assert np.all(batch.steps * planar.dt > walk.stop_after + 0.5)

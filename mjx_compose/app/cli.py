@@ -243,7 +243,7 @@ def cmd_evaluate(args) -> int:
     quiet = lambda *_: None  # noqa: E731
     result = evaluate_job.run(args.preconditions, args.runs, args.first_seed, args.chain,
                               args.mujoco_check, progress=not args.json,
-                              say=quiet if args.json else print)
+                              say=quiet if args.json else print, scenario=args.scenario)
     if args.json_out is not None:
         import pathlib
 
@@ -498,15 +498,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_learn)
 
     p = add("evaluate", help="judge pre-conditions on the states the supervisor hands over in",
-            description="Runs push recovery for --runs seeds, captures the state at every "
+            description="Runs push recovery (or the stunt) for --runs seeds, captures the "
+            "state at every "
             "hand-over and 50/100/200 ms either side, labels each by running that controller "
             "alone from it (the sampler's rule), and prints each controller's manual and "
             "learned precision and recall there. Keep these seeds apart from those `learn` "
             "harvested.")
     p.add_argument("--preconditions", required=True,
                    help="folder of learned pre-conditions (OUT/preconditions of `learn`)")
-    p.add_argument("--runs", type=checks.positive_int, default=300, help="push-recovery runs")
+    p.add_argument("--runs", type=checks.positive_int, default=300, help="scenario runs")
     p.add_argument("--first-seed", type=checks.seed, default=5000, help="first run's seed")
+    p.add_argument("--scenario", default="push-recovery",
+                   help="whose hand-overs: 'push-recovery' or 'stunt' (planar)")
     p.add_argument("--chain", default="manual",
                    help="whose hand-overs: 'manual' (a supervisor on manual pre-conditions) or "
                    "'learned-only' (on these learned ones alone)")

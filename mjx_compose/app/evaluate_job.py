@@ -1,10 +1,10 @@
 """The `mjx-compose evaluate` job: learned pre-conditions judged on the states the
 supervisor really hands over in.
 
-Push-recovery runs (seeds the caller keeps apart from harvesting and training) are run
-under a supervisor; at every hand-over to a controller, and 50/100/200 ms before and after
+Push-recovery or stunt runs (seeds the caller keeps apart from harvesting and training)
+are run under a supervisor; at every hand-over to a controller, and 50/100/200 ms before and after
 it, the state is captured (`harvest.EVALUATION_OFFSETS`). Each state is labelled by running
-that controller alone from it with exactly the sampler's rule (post-conditions held
+that controller alone from it, among its own props, with exactly the sampler's rule (post-conditions held
 `settle_seconds`: success; expected performance failed, or `time_limit`: failure), in
 batches on MJX; a subset is labelled again on MuJoCo C and the agreement reported. Then the
 manual pre-condition (`pre > 0`) and the learned one (inside its data and margin > 0, as a
@@ -113,30 +113,36 @@ def auc(values: np.ndarray, success: np.ndarray) -> float | None:
 
 def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
         mujoco_check: int = 100, model_name: str | None = None, progress: bool = True,
-        say=print, chunk_size: int = 2048) -> dict:
+        say=print, chunk_size: int = 2048, scenario: str = "push-recovery") -> dict:
     from controllers import make_controller
     from controllers.registry import controller_names
-    from mjx_compose.app.harvest import EVALUATION_OFFSETS, harvest, require_handovers
+    from mjx_compose.app.harvest import (EVALUATION_OFFSETS, HARVESTED_SCENARIOS, harvest,
+                                         require_handovers)
     from mjx_compose.app.scenarios import load_preconditions
 
     if chain not in CHAINS:
         raise UserError(f"unknown --chain {chain!r}; known: {', '.join(CHAINS)}")
     if runs < 1:
         raise UserError(f"--runs must be at least 1, got {runs}")
+    if scenario not in HARVESTED_SCENARIOS:
+        raise UserError(f"unknown --scenario {scenario!r}; known: "
+                        f"{', '.join(HARVESTED_SCENARIOS)}")
     model_name = model_name or _model_of(preconditions)
     model = load_model(model_name)
     names = controller_names(model_name)
     learned = load_preconditions(model, preconditions, names)
     seeds = list(range(first_seed, first_seed + runs))
-    say(f"harvesting hand-overs from {runs} push-recovery runs (seeds {seeds[0]}-{seeds[-1]}, "
+    say(f"harvesting hand-overs from {runs} {scenario} runs (seeds {seeds[0]}-{seeds[-1]}, "
         f"{chain} pre-conditions)")
-    result = harvest(model_name, seeds, None if chain == "manual" else learned, "no",
-                     EVALUATION_OFFSETS, progress=progress, label="evaluating: harvesting")
+    result = harvest(model_name, seeds, None if chain == "manual" else learned,
+                     "manual" if chain == "manual" else "no", EVALUATION_OFFSETS,
+                     progress=progress, label="evaluating: harvesting", scenario=scenario)
     require_handovers(result, [n for n in names if n != "default"])
     config = labelling_config(chunk_size)
     rows = []
     for name in sorted(result.starts):
         controller, starts = make_controller(model_name, name), result.starts[name]
+        model = own_scene_model(model_name, controller)
         x, outcome = label_on_mjx(model, controller, starts, config)
         kept = outcome != DIVERGED
         success = outcome[kept] == SUCCESS
@@ -157,9 +163,18 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
         row["mujoco_agreement"] = _agreement(model, controller, starts, outcome, mujoco_check,
                                              config)
         rows.append(row)
-    return {"model": model_name, "preconditions": str(preconditions), "chain": chain,
+    return {"model": model_name, "scenario": scenario, "preconditions": str(preconditions),
+            "chain": chain,
             "runs": runs, "seeds": [seeds[0], seeds[-1]], "balanced": result.balanced,
             "offsets_s": list(EVALUATION_OFFSETS), "rows": rows}
+
+
+def own_scene_model(model_name: str, controller) -> Model:
+    """The model among whose props `controller` is sampled (`Controller.nominal_scene`)."""
+    from mjx_compose.model import with_scene
+
+    scene = controller.nominal_scene()
+    return load_model(model_name) if scene is None else with_scene(model_name, scene)
 
 
 def model_domain_limit() -> float:
@@ -209,7 +224,8 @@ def table(result: dict) -> str:
     def num(v):
         return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.2f}"
 
-    lines = [f"{result['model']}: {result['runs']} push-recovery runs (seeds "
+    lines = [f"{result['model']}: {result['runs']} {result.get('scenario', 'push-recovery')} "
+             f"runs (seeds "
              f"{result['seeds'][0]}-{result['seeds'][1]}, {result['chain']} pre-conditions, "
              f"{result['balanced']} ended balanced); states at each hand-over and "
              f"50/100/200 ms either side, labelled by running the controller alone",

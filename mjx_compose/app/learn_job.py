@@ -13,6 +13,7 @@ trains the JAX SVM on every round's samples so far. The folder:
     OUT/round-R/harvest.json           hand-overs and runs of round R
     OUT/round-R/starts/<controller>.npz
     OUT/round-R/data/<controller>/     a dataset (`mjx-compose inspect`)
+    OUT/round-R/data/<controller>-wider/  more, where every sample ended alike
     OUT/round-R/preconditions/<controller>/
     OUT/preconditions/<controller>/    the last round's: what `run` and `evaluate` take
     OUT/report.json, OUT/report.md     per controller: samples, base rate, held-out
@@ -188,9 +189,19 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
         meta = json.loads((folder / "data" / name / "meta.json").read_text())
         row["sample_s"] = round(row["sample_s"] + meta.get("wall_s", 0.0), 1)  # when sampled
         own_groups[name].append(groups)
-        data = [out / f"round-{q}" / "data" / name for q in range(1, r + 1)]
-        own = np.concatenate([_from_own_handover(path, tags)
-                              for path, tags in zip(data, own_groups[name])])
+        if _one_class(_datasets(out, name, r)):
+            say(f"  every {name} sample ended alike: {settings.n} more with the nominal-state "
+                f"perturbation (0.3 s, up to 250 N)")
+            sample_job.run(settings.model, name, settings.n, settings.seed + r - 1,
+                           folder / "data" / f"{name}{WIDER}", wider_config(config),
+                           progress=progress, starts=chosen)
+            meta = json.loads((folder / "data" / f"{name}{WIDER}" / "meta.json").read_text())
+            row["sample_s"] = round(row["sample_s"] + meta.get("wall_s", 0.0), 1)
+            row["widened_rounds"] = row.get("widened_rounds", []) + [r]
+        data = _datasets(out, name, r)
+        own = np.concatenate([_from_own_handover(path, own_groups[name][q - 1])
+                              for q, path in data])
+        data = [path for _, path in data]
         result = train.train(data, folder / "preconditions" / name, kernel=settings.kernel,
                              C=settings.C, target_precision=settings.target_precision,
                              seed=settings.seed, threshold_on=own)
@@ -203,6 +214,37 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                    own_recall=result["validation_marked"]["recall"],
                    n_validation=result["n_validation"], support_vectors=result["n_support"],
                    train_s=result["train_seconds"])
+
+
+WIDER = "-wider"  # the folder suffix of a round's samples under `wider_config`
+
+
+def wider_config(config: SamplerConfig) -> SamplerConfig:
+    """The nominal-state perturbation (`sampler.default_config`) with `config`'s time
+    limit, settle time and chunks: for a controller whose every sample from its hand-over
+    states ended alike (plunge-and-roll lands on its back whatever the mild push), where a
+    classifier has nothing to separate."""
+    from mjx_compose.sampler import default_config
+
+    return dataclasses.replace(default_config(), time_limit=config.time_limit,
+                               settle_seconds=config.settle_seconds,
+                               chunk_size=config.chunk_size)
+
+
+def _datasets(out: pathlib.Path, name: str, r: int) -> list:
+    """(round, folder) of every dataset of `name` sampled in rounds 1-r."""
+    found = []
+    for q in range(1, r + 1):
+        for suffix in ("", WIDER):
+            path = out / f"round-{q}" / "data" / f"{name}{suffix}"
+            if (path / "meta.json").exists():
+                found.append((q, path))
+    return found
+
+
+def _one_class(data: list) -> bool:
+    metas = [json.loads((path / "meta.json").read_text()) for _, path in data]
+    return not (sum(m["n_success"] for m in metas) and sum(m["n_failure"] for m in metas))
 
 
 # Shares of a controller's start set: its own hand-over states, the other controllers'
@@ -282,7 +324,7 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
     model = load_model(settings.model)
     if summary.exists():
         meta = json.loads(summary.read_text())
-        return {name: load_starts(folder / "starts" / f"{name}.npz", model)
+        return {name: load_starts(folder / "starts" / f"{name}.npz", model, capacity=None)
                 for name in meta["controllers_with_states"]}
     learned = None
     if r > 1:
