@@ -2,11 +2,14 @@
 evaluate`), with what `learn` cost per controller. Writes benchmarks/results/handover.json.
 
     mjx-compose learn --model planar --out runs/planar-learned
-    python benchmarks/handover.py --learned runs/planar-learned --runs 300 --first-seed 5000
+    python benchmarks/handover.py --learned runs/planar-learned --runs 300 --first-seed 5000 \
+        [--stunt-runs 50 --stunt-first-seed 8000]
 
-`learn` harvests seeds 0-199 (two rounds of 100), so seeds from 5000 on are pushes it never
+`learn` harvests push-recovery seeds 0-199 (two rounds of 100) and stunt seeds 0-79 (two
+rounds of 40), so push seeds from 5000 on and stunt seeds from 8000 on are runs it never
 saw. Both chains are judged: the hand-overs of a supervisor on manual pre-conditions, and
-those of one on the learned ones alone.
+those of one on the learned ones alone; the stunt's hand the voluntary controllers the
+figure too.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ def main() -> None:
                         help="a `mjx-compose learn` folder")
     parser.add_argument("--runs", type=int, default=300)
     parser.add_argument("--first-seed", type=int, default=5000)
+    parser.add_argument("--stunt-runs", type=int, default=50, help="0: no stunt runs")
+    parser.add_argument("--stunt-first-seed", type=int, default=8000)
     parser.add_argument("--mujoco-check", type=int, default=100)
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     args = parser.parse_args()
@@ -39,6 +44,12 @@ def main() -> None:
                                   chain, args.mujoco_check)
         print(evaluate_job.table(result))
         results[chain] = result
+        if args.stunt_runs:
+            result = evaluate_job.run(args.learned / "preconditions", args.stunt_runs,
+                                      args.stunt_first_seed, chain, args.mujoco_check,
+                                      scenario="stunt")
+            print(evaluate_job.table(result))
+            results[f"stunt:{chain}"] = result
     envelope.write(args.out, "handover", results)
     print(f"wrote {args.out}")
 

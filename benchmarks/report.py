@@ -110,10 +110,13 @@ def _stunt_learned_note(env: dict) -> list[str]:
     learned = env["results"].get("learned_only")
     if not learned or learned["completed_share"] >= 0.95:
         return []
-    return ["Learned-only: the automatic controllers' learned pre-conditions come from "
-            "push-recovery hand-overs (`learn`), so they do not cover the states the voluntary "
-            "controllers hand over in (after sit-to-crouch's squat nobody is eligible); "
-            "harvesting the voluntary scenarios is open work.", ""]
+    failures = learned["failures"]
+    refused = [f for f in failures if f["refused"]]
+    sat = [f for f in failures if "sit-to-crouch" in f["chain"]]
+    return [f"Learned-only: {len(failures)} of {learned['runs']} not completed; in "
+            f"{len(refused)} of them a learned pre-condition refused a command, "
+            f"{len(failures) - len(sat)} never rose from the chair (the failures are listed "
+            "in docs/results.md).", ""]
 
 
 def _stunt_caption(env: dict) -> str:
@@ -259,9 +262,12 @@ BOUNDARY_HEAD = ["| labelled samples | held-out accuracy, uniform | boundary-foc
 
 def _handover_caption(env: dict, chain: str) -> str:
     r = env["results"][chain]
-    return (f"{r['runs']} push-recovery runs on seeds {r['seeds'][0]}-{r['seeds'][1]} (no "
-            f"harvest or training used them; one of `learn`'s settings was chosen after seeing "
-            f"them, docs/tuning.md), a supervisor on {chain} pre-conditions; the "
+    scenario = r.get("scenario", "push-recovery")
+    unseen = ("no harvest or training used them; one of `learn`'s settings was chosen after "
+              "seeing them, docs/tuning.md" if scenario == "push-recovery" else
+              "no harvest, training or tuning used them")
+    return (f"{r['runs']} {scenario} runs on seeds {r['seeds'][0]}-{r['seeds'][1]} ({unseen}), "
+            f"a supervisor on {chain.split(':')[-1]} pre-conditions; the "
             f"states at every hand-over and 50/100/200 ms either side, each labelled by "
             f"running that controller alone:")
 
@@ -294,6 +300,11 @@ def readme_block() -> str:
                    f"{hand_env['machine']['cores']} cores) on "
                    + _handover_caption(hand_env, "manual")[0].lower()
                    + _handover_caption(hand_env, "manual")[1:], "", *HANDOVER_HEAD, *hand, ""]
+        stunt_hand, _ = handover_rows("stunt:manual")
+        if stunt_hand:
+            learned += ["The same pre-conditions on "
+                        + _handover_caption(hand_env, "stunt:manual"), "", *HANDOVER_HEAD,
+                        *stunt_hand, ""]
     runs = 100
     if sup_env is not None:
         runs = next(iter(sup_env["results"]["manual"]["bands"].values()))["runs"]
@@ -378,7 +389,7 @@ def results_page() -> str:
                 "What `learn` wrote (held-out: a quarter of its own samples):", "",
                 *LEARN_HEAD, *learn_rows(env), "",
                 f"`learn` took {env['results']['learn']['wall_s'] / 60:.1f} minutes in all.", ""]
-        for chain in ("manual", "learned-only"):
+        for chain in ("manual", "learned-only", "stunt:manual", "stunt:learned-only"):
             rows, _ = handover_rows(chain)
             if rows:
                 out += [_handover_caption(env, chain), "", *HANDOVER_HEAD, *rows, ""]

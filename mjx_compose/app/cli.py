@@ -222,8 +222,8 @@ def cmd_learn(args) -> int:
         c.strip() for c in args.controllers.split(",") if c.strip())
     settings = learn_job.LearnSettings(
         model=args.model, controllers=tuple(controllers), rounds=args.rounds, runs=args.runs,
-        stunt_runs=args.stunt_runs, first_seed=args.first_seed, n=args.n, seed=args.seed, kernel=args.kernel, C=args.C,
-        target_precision=args.target_precision)
+        stunt_runs=args.stunt_runs, first_seed=args.first_seed, n=args.n, seed=args.seed,
+        kernel=args.kernel, C=args.C, target_precision=args.target_precision)
     quiet = lambda *_: None  # noqa: E731
     report = learn_job.run(settings, args.out, overwrite=args.overwrite,
                            progress=not (args.json or args.no_progress),

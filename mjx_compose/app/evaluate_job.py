@@ -2,13 +2,14 @@
 supervisor really hands over in.
 
 Push-recovery or stunt runs (seeds the caller keeps apart from harvesting and training)
-are run under a supervisor; at every hand-over to a controller, and 50/100/200 ms before and after
-it, the state is captured (`harvest.EVALUATION_OFFSETS`). Each state is labelled by running
-that controller alone from it, among its own props, with exactly the sampler's rule (post-conditions held
-`settle_seconds`: success; expected performance failed, or `time_limit`: failure), in
-batches on MJX; a subset is labelled again on MuJoCo C and the agreement reported. Then the
-manual pre-condition (`pre > 0`) and the learned one (inside its data and margin > 0, as a
-learned-only supervisor reads it) are scored against the labels.
+are run under a supervisor; at every hand-over to a controller, and 50/100/200 ms before
+and after it, the state is captured (`harvest.EVALUATION_OFFSETS`). Each state is labelled
+by running that controller alone from it, among its own props, with exactly the sampler's
+rule (post-conditions held `settle_seconds`: success; expected performance failed, or
+`time_limit`: failure), in batches on MJX; a subset is labelled again on MuJoCo C and the
+agreement reported. Then the manual pre-condition (`pre > 0`) and the learned one (inside
+its data and margin > 0, as a learned-only supervisor reads it) are scored against the
+labels.
 """
 
 from __future__ import annotations

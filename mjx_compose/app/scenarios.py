@@ -374,10 +374,11 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
                  stair_rise: float | None = None, keep_record: bool = False,
                  capture=None) -> tuple[dict, Record]:
     """`learned_only`: every controller but `default` bids on its learned margin alone
-    (outside a learned pre-condition's data its controller is not eligible); else a manual pre-condition answers there, and for controllers without a
-    learned one. `preconditions`: a folder, or controller -> `Precondition`. `seconds`
-    None: the scenario's default length. The props' values: None for the scenario's
-    default (`scenario_layout`). `capture`: a `harvest.HandoverCapture` to feed."""
+    (outside a learned pre-condition's data its controller is not eligible); else a manual
+    pre-condition answers there, and for controllers without a learned one.
+    `preconditions`: a folder, or controller -> `Precondition`. `seconds` None: the
+    scenario's default length. The props' values: None for the scenario's default
+    (`scenario_layout`). `capture`: a `harvest.HandoverCapture` to feed."""
     from controllers import make_controller
     from controllers.registry import automatic_names, controller_names
 
