@@ -111,12 +111,14 @@ def _stunt_learned_note(env: dict) -> list[str]:
     if not learned or learned["completed_share"] >= 0.95:
         return []
     failures = learned["failures"]
-    refused = [f for f in failures if f["refused"]]
-    sat = [f for f in failures if "sit-to-crouch" in f["chain"]]
-    return [f"Learned-only: {len(failures)} of {learned['runs']} not completed; in "
-            f"{len(refused)} of them a learned pre-condition refused a command, "
-            f"{len(failures) - len(sat)} never rose from the chair (the failures are listed "
-            "in docs/results.md).", ""]
+    seated = sum("sit-to-crouch" not in f["chain"] for f in failures)
+    unclaimed = sum("sit-to-crouch > default" in f["chain"] for f in failures)
+    return [f"Learned-only: {len(failures)} of {learned['runs']} not completed: in {seated} "
+            f"sit-to-crouch's learned pre-condition refused the seated figure (it never rose); "
+            f"in {unclaimed} no learned pre-condition took the crouch sit-to-crouch ended in "
+            f"(default took over, the figure sat or fell back); "
+            f"{len(failures) - seated - unclaimed} failed later (the failures are listed in "
+            "docs/results.md).", ""]
 
 
 def _stunt_caption(env: dict) -> str:
