@@ -106,11 +106,11 @@ def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = 
                         f"{', '.join(HARVESTED_SCENARIOS)}")
     run = _push_recovery_runs if scenario == "push-recovery" else _scenario_runs
     bar = _bar(progress, len(seeds), label)
-    collected, handovers, balanced = run(model_name, seeds, preconditions, outside_data,
-                                         offsets, bar, scenario)
+    collected, handovers, balanced, dropped = run(model_name, seeds, preconditions,
+                                                  outside_data, offsets, bar, scenario)
     if bar is not None:
         bar.close()
-    return _assemble(model_name, collected, handovers, len(seeds), balanced, {
+    return _assemble(model_name, collected, handovers, len(seeds), balanced, dropped, {
         "kind": "harvest", "scenario": scenario, "seeds": [int(seeds[0]), int(seeds[-1])],
         "runs": len(seeds), "offsets_s": list(map(float, offsets)),
         "preconditions": "manual" if not preconditions else "learned",
@@ -142,7 +142,7 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
         for name, rows in capture.take().items():
             collected[name] += rows
         _tick(bar, balanced)
-    return collected, capture.handovers, balanced
+    return collected, capture.handovers, balanced, {}
 
 
 def _one_run(supervisor, push, capture: HandoverCapture) -> bool:
@@ -192,8 +192,7 @@ def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
                     collected[name].append((*moved, offset, run_seed))
         balanced += bool(result.get("stunt_completed", result["ended_balanced"]))
         _tick(bar, balanced)
-    capture.handovers["_dropped"] = dropped
-    return collected, capture.handovers, balanced
+    return collected, capture.handovers, balanced, dropped
 
 
 def _scene_of(result: dict):
@@ -208,8 +207,7 @@ def _tick(bar, balanced: int) -> None:
         bar.set_postfix(balanced=f"{balanced}/{bar.n}")
 
 
-def _assemble(model_name, collected, handovers, runs, balanced, source) -> Harvest:
-    dropped = handovers.pop("_dropped", {})
+def _assemble(model_name, collected, handovers, runs, balanced, dropped, source) -> Harvest:
     starts, offsets, seeds = {}, {}, {}
     for name, rows in collected.items():
         if not rows:
