@@ -118,7 +118,7 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.harvest import (EVALUATION_OFFSETS, HARVESTED_SCENARIOS, harvest,
-                                         require_handovers)
+                                         own_scene_model, require_handovers)
     from mjx_compose.app.scenarios import load_preconditions
 
     if chain not in CHAINS:
@@ -168,14 +168,6 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
             "chain": chain,
             "runs": runs, "seeds": [seeds[0], seeds[-1]], "balanced": result.balanced,
             "offsets_s": list(EVALUATION_OFFSETS), "rows": rows}
-
-
-def own_scene_model(model_name: str, controller) -> Model:
-    """The model among whose props `controller` is sampled (`Controller.nominal_scene`)."""
-    from mjx_compose.model import with_scene
-
-    scene = controller.nominal_scene()
-    return load_model(model_name) if scene is None else with_scene(model_name, scene)
 
 
 def model_domain_limit() -> float:

@@ -173,8 +173,7 @@ def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
 
     base = load_model(model_name)
     names = controller_names(model_name)
-    scenes = {n: make_controller(model_name, n).nominal_scene() for n in names}
-    targets = {n: base if s is None else with_scene(model_name, s) for n, s in scenes.items()}
+    targets = {n: own_scene_model(model_name, make_controller(model_name, n)) for n in names}
     capture = HandoverCapture(names, base.dt, offsets)
     collected = {n: [] for n in capture.rows}
     dropped = dict.fromkeys(capture.rows, 0)
@@ -193,6 +192,12 @@ def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
         balanced += bool(result.get("stunt_completed", result["ended_balanced"]))
         _tick(bar, balanced)
     return collected, capture.handovers, balanced, dropped
+
+
+def own_scene_model(model_name: str, controller):
+    """The model among whose props `controller` is sampled (`Controller.nominal_scene`)."""
+    scene = controller.nominal_scene()
+    return load_model(model_name) if scene is None else with_scene(model_name, scene)
 
 
 def _scene_of(result: dict):
