@@ -57,7 +57,8 @@ def kneeling(sensors) -> jnp.ndarray:
 
 class ProneToKneel(PoseController):
     name = "prone-to-kneel"
-    priority = 3.0
+    priority = 2.5  # below kneel-to-crouch, which takes the kneel it holds
+    sustains = True  # holds the kneel until kneel-to-crouch bids
 
     @staticmethod
     def default_config():

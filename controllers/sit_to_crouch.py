@@ -84,8 +84,9 @@ def phase_pose(model, config: SitToCrouchConfig, phase: str) -> np.ndarray:
 
 class SitToCrouch(PoseController):
     name = "sit-to-crouch"
-    priority = 6.0
+    priority = 3.5  # below crouch-to-stand, which takes the squat it holds
     voluntary = True
+    sustains = True  # holds the squat until crouch-to-stand bids
 
     @staticmethod
     def default_config():

@@ -55,7 +55,8 @@ def default_config() -> SupineToKneelConfig:
 
 class SupineToKneel(PoseController):
     name = "supine-to-kneel"
-    priority = 3.0
+    priority = 2.5  # below kneel-to-crouch, which takes the kneel it holds
+    sustains = True  # holds the kneel until kneel-to-crouch bids
 
     @staticmethod
     def default_config():

@@ -4,9 +4,9 @@ same function in the MJX sampler, in the dataset's `feature_names` and in the su
 Generalized positions without the horizontal root position, generalized velocities, the
 COM offset from the support polygon's centre, the COM velocity, the COM's support margin
 and the pelvis up vector. On a model with props the root's height is taken above the
-ground under the COM (the highest surface below the root there), as the sensors take
-theirs, so a pre-condition learned on the floor reads a figure on a landing as on the
-floor; without props it is the height above z = 0, as always."""
+ground under the COM (`Sensors.ground`: the highest surface below the COM there), as the
+sensors take theirs, so a pre-condition learned on the floor reads a figure on a landing
+as on the floor, standing or crouched; without props it is the height above z = 0."""
 
 from __future__ import annotations
 
@@ -40,10 +40,9 @@ def feature_names(model: Model) -> list[str]:
 def features(model: Model, data, obs: sensing.Sensors) -> jax.Array:
     """The feature vector of one state (`data` has `qpos`, `qvel`; `obs` its sensors)."""
     keep = np.arange(_horizontal_root_qpos(model), model.mj_model.nq)
-    qpos = data.qpos[keep]
-    if len(model.terrain):
-        height = qpos[0]  # the root's z: the first entry kept
-        qpos = qpos.at[0].add(-sensing.ground_height(model, obs.com_pos[0], height))
+    qpos = jnp.asarray(data.qpos)[keep]
+    if len(model.terrain):  # the root's z, the first entry kept, above that ground
+        qpos = qpos.at[0].add(-obs.ground)
     centre = sensing.support_centre(obs)
     return jnp.concatenate([qpos, data.qvel, obs.com_pos[:2] - centre,
                             obs.com_vel, obs.com_margin[None], obs.up])

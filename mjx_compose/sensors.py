@@ -74,6 +74,7 @@ class Sensors(NamedTuple):
     # (17,) m: the ground's height at `PROFILE_OFFSETS` from the COM along x, above the
     # ground under the COM (what the figure sees of a chair or stairs; zeros on a floor)
     ground_profile: jax.Array
+    ground: jax.Array  # () m: the height of the ground under the COM (0 on a floor)
 
 
 def _sensor_slice(model: Model, name: str) -> slice:
@@ -232,6 +233,7 @@ def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
     valid = height < CONTACT_DISTANCE
     com_pos, pelvis_pos = get("com_pos"), get("pelvis_pos")
     profile = jnp.zeros(len(PROFILE_OFFSETS), jnp.float32)
+    ground = jnp.zeros((), jnp.float32)
     if len(model.terrain):
         ground = ground_height(model, com_pos[0], com_pos[2])
         profile = ground_height(model, com_pos[0] + PROFILE_OFFSETS,
@@ -253,4 +255,5 @@ def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
         facing=get("pelvis_facing"),
         up=get("pelvis_up"),
         ground_profile=profile,
+        ground=jnp.asarray(ground, jnp.float32),
     )

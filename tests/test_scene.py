@@ -72,6 +72,30 @@ def test_on_a_landing_the_figure_stands_as_on_the_floor():
     assert np.all(profile[~beyond] == 0.0)  # the landing it stands on
 
 
+@pytest.mark.parametrize("pose", ["standing", "crouched"])
+def test_on_a_landing_the_features_read_as_on_the_floor(pose):
+    """A pre-condition learned on the floor judges a figure on a landing as on the floor:
+    crouched as well as standing (the root sinks below the landing's top minus a margin)."""
+    from mjx_compose.features import features
+
+    base = load_model("planar")
+    scene = with_scene("planar", Scene(stairs(top_edge=0.5, steps=4, rise=0.15)))
+    qpos, _ = (poses.standing_state if pose == "standing" else poses.crouch_state)(base)
+    raised = qpos.copy()
+    raised[1] += 0.6
+    flat, up = (np.asarray(features(m, _data(m, q), _read(m, q)))
+                for m, q in ((base, qpos), (scene, raised)))
+    np.testing.assert_allclose(up, flat, atol=1e-5)
+
+
+def _data(model, qpos):
+    import mujoco
+
+    data = mujoco.MjData(model.mj_model)
+    data.qpos[:] = qpos
+    return data
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda: chair(0.0, seat_height=-0.4), "seat height must be 0.3-0.7 m"),
     (lambda: stairs(1.0, steps=3, rise=-0.1), "stair height must be"),
