@@ -268,6 +268,27 @@ def test_supine_to_kneel_gives_up_once_flat_on_its_back_again(planar, repertoire
     assert not out.ok  # still flat on its back: the roll fell back, so it reports failure
 
 
+@pytest.mark.parametrize("name", ["prone-to-kneel", "supine-to-kneel", "sit-to-crouch"])
+def test_a_get_up_step_holds_its_end_pose_until_the_next_controller_takes_it(planar, name):
+    """With nobody to take the kneel (or the squat) it reached, the controller keeps the
+    figure there instead of handing it to `default`, so a successor whose pre-conditions
+    come true a moment later still finds it (until the holder's time limit)."""
+    controller = make_controller(planar, name)
+    scene = controller.nominal_scene()
+    model = planar if scene is None else with_scene("planar", scene)
+    supervisor = Supervisor(model, [make_controller(planar, "default"), controller])
+    commands = [UserCommand(0.0, name)] if controller.voluntary else ()
+    supervisor.reset(*controller.nominal_state(planar), commands)
+    reached = False
+    for _ in range(int(0.95 * controller.config.time_limit / planar.dt)):
+        supervisor.step()
+        out = supervisor._call(supervisor.active, False)
+        reached |= bool(out.done)
+        assert out.ok and supervisor.names[supervisor.active] == name or not reached
+    assert reached and not supervisor.diverged
+    assert [link["controller"] for link in supervisor.record.chain()][-1] == name
+
+
 def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
     from mjx_compose.app.scenarios import ended_balanced
     from viz.run_view import log_run
