@@ -223,6 +223,18 @@ def _tiny_settings(**changes) -> learn_job.LearnSettings:
     return dataclasses.replace(settings, **changes)
 
 
+def test_a_rerun_may_add_rounds_but_not_drop_them_or_change_anything_else(tmp_path):
+    out = tmp_path / "learned"
+    learn_job._claim_folder(out, _tiny_settings(), overwrite=False)
+    learn_job._claim_folder(out, _tiny_settings(rounds=3), overwrite=False)  # adds one
+    assert json.loads((out / "learn.json").read_text())["rounds"] == 3
+    with pytest.raises(UserError, match="holds 3 rounds; --rounds may only grow"):
+        learn_job._claim_folder(out, _tiny_settings(rounds=2), overwrite=False)
+    with pytest.raises(UserError, match="a different n;"):
+        learn_job._claim_folder(out, _tiny_settings(rounds=4, n=96), overwrite=False)
+    assert json.loads((out / "learn.json").read_text())["rounds"] == 3
+
+
 @pytest.mark.slow
 def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys):
     out = tmp_path / "learned"

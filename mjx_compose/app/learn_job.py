@@ -19,7 +19,8 @@ trains the JAX SVM on every round's samples so far. The folder:
     OUT/report.json, OUT/report.md     per controller: samples, base rate, held-out
                                        precision and recall, support vectors, times
 
-Every step is kept when done, so an interrupted `learn` resumes where it stopped.
+Every step is kept when done, so an interrupted `learn` resumes where it stopped, and a
+rerun with a larger `--rounds` adds rounds to the ones done (any other change is refused).
 """
 
 from __future__ import annotations
@@ -112,10 +113,16 @@ def _claim_folder(out: pathlib.Path, settings: LearnSettings, overwrite: bool) -
             old = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise UserError(f"{path}: malformed; use --overwrite to start over") from None
-        if old != settings.to_dict():
-            changed = [k for k, v in settings.to_dict().items() if old.get(k) != v]
+        changed = [k for k, v in settings.to_dict().items() if old.get(k) != v]
+        if changed and changed != ["rounds"]:
             raise UserError(f"{out}: holds a learn run with a different "
-                            f"{', '.join(changed)}; use --overwrite or another --out")
+                            f"{', '.join(k for k in changed if k != 'rounds')}; use "
+                            f"--overwrite or another --out")
+        if changed and settings.rounds < old["rounds"]:
+            raise UserError(f"{out}: holds {old['rounds']} rounds; --rounds may only grow "
+                            f"(use --overwrite or another --out)")
+        if changed:  # more rounds: the ones done are kept, the new ones follow them
+            path.write_text(json.dumps(settings.to_dict(), indent=2) + "\n")
         return
     if overwrite:
         for part in list(out.glob("round-*")) + [out / "preconditions"]:
