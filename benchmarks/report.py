@@ -10,6 +10,7 @@ The README's block sits between `<!-- results:begin -->` and `<!-- results:end -
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import pathlib
 import sys
@@ -106,19 +107,31 @@ def stunt_rows() -> tuple[list[str], dict | None]:
     return rows, env
 
 
+# Where a stunt that was not completed stopped: the first of these that its chain lacks.
+STUNT_STAGES = (
+    ("sit-to-crouch", "sit-to-crouch's learned pre-condition refused the seated figure (it "
+                      "never rose)"),
+    ("sit-to-crouch > crouch-to-stand", "no learned pre-condition took the squat "
+                                        "sit-to-crouch held (it gave up, and the figure sat "
+                                        "or fell back)"),
+    ("walk", "walk's learned pre-condition refused the standing figure"),
+    ("plunge-and-roll", "plunge-and-roll's learned pre-condition refused the figure on the "
+                        "landing"),
+)
+
+
 def _stunt_learned_note(env: dict) -> list[str]:
     learned = env["results"].get("learned_only")
     if not learned or learned["completed_share"] >= 0.95:
         return []
-    failures = learned["failures"]
-    seated = sum("sit-to-crouch" not in f["chain"] for f in failures)
-    unclaimed = sum("sit-to-crouch > default" in f["chain"] for f in failures)
-    return [f"Learned-only: {len(failures)} of {learned['runs']} not completed: in {seated} "
-            f"sit-to-crouch's learned pre-condition refused the seated figure (it never rose); "
-            f"in {unclaimed} no learned pre-condition took the crouch sit-to-crouch ended in "
-            f"(default took over, the figure sat or fell back); "
-            f"{len(failures) - seated - unclaimed} failed later (the failures are listed in "
-            "docs/results.md).", ""]
+    failures, counts = learned["failures"], collections.Counter()
+    for f in failures:
+        stage = next((text for link, text in STUNT_STAGES if link not in f["chain"]),
+                     "it plunged but did not end up balanced (the get-up after the roll)")
+        counts[stage] += 1
+    parts = [f"in {n} {text}" for text, n in counts.most_common()]
+    return [f"Learned-only: {len(failures)} of {learned['runs']} not completed: "
+            + "; ".join(parts) + " (the failures are listed in docs/results.md).", ""]
 
 
 def _stunt_caption(env: dict) -> str:
