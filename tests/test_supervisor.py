@@ -284,7 +284,7 @@ def test_a_get_up_step_holds_its_end_pose_until_the_next_controller_takes_it(pla
         supervisor.step()
         out = supervisor._call(supervisor.active, False)
         reached |= bool(out.done)
-        assert out.ok and supervisor.names[supervisor.active] == name or not reached
+        assert not reached or (out.ok and supervisor.names[supervisor.active] == name)
     assert reached and not supervisor.diverged
     assert [link["controller"] for link in supervisor.record.chain()][-1] == name
 
