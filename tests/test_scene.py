@@ -16,13 +16,17 @@ from mjx_compose.scene import Scene, chair, stairs
 from test_cli import mjx_compose as cli
 
 
-def _read(model, qpos):
+def _data(model, qpos):
     import mujoco
 
     data = mujoco.MjData(model.mj_model)
     data.qpos[:] = qpos
     mujoco.mj_forward(model.mj_model, data)
-    return sensing.read(model, data)
+    return data
+
+
+def _read(model, qpos):
+    return sensing.read(model, _data(model, qpos))
 
 
 def test_props_add_boxes_and_pairs_and_keep_the_figures_indices():
@@ -86,14 +90,6 @@ def test_on_a_landing_the_features_read_as_on_the_floor(pose):
     flat, up = (np.asarray(features(m, _data(m, q), _read(m, q)))
                 for m, q in ((base, qpos), (scene, raised)))
     np.testing.assert_allclose(up, flat, atol=1e-5)
-
-
-def _data(model, qpos):
-    import mujoco
-
-    data = mujoco.MjData(model.mj_model)
-    data.qpos[:] = qpos
-    return data
 
 
 @pytest.mark.parametrize("make, message", [
