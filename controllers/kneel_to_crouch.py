@@ -39,7 +39,9 @@ from controllers.margins import ankle_com_offset, both_feet_down, sign_margin
 @dataclass(frozen=True)
 class KneelToCrouchConfig:
     time_limit: float = 3.5
-    min_squat_height: float = 0.38  # m, pelvis
+    # m, pelvis. A kneel that settles into a deeper squat with the hands down (0.36 m)
+    # is one crouch-to-stand rises from; at 0.38 it timed out as a failure.
+    min_squat_height: float = 0.34
     settled_speed: float = 0.2  # m/s
     ankle_com_gain: float = 1.5  # rad per m of COM offset from the feet
     ankle_velocity_gain: float = 0.3

@@ -4,6 +4,9 @@ Split (stratified, fixed seed): 60% train, 20% validation (the operating thresho
 chosen there), 20% test (the reported numbers). `--test DIR` scores on another dataset
 instead, and then the whole first dataset minus validation is used for training.
 Features are standardized with the training split's mean and standard deviation.
+
+`train(C=None)` chooses C and gamma per dataset (`select_hyperparameters`): the pair whose
+cross-validated recall, at the threshold that reaches the target precision, is highest.
 """
 
 from __future__ import annotations
@@ -84,6 +87,49 @@ def _load(path):
 
 # A threshold chosen on a subset of the held-out samples needs this many of each class.
 MIN_THRESHOLD_CLASS = 5
+# The candidates `select_hyperparameters` cross-validates: C, and gamma as a multiple of
+# "scale" (1 / (d var X)); the recall at a precision of 0.98 moves by 0.3 across them.
+SEARCH_C = (0.3, 1.0, 3.0, 10.0)
+SEARCH_GAMMA_SCALE = (0.5, 1.0, 2.0)
+SEARCH_FOLDS = 3
+
+
+def _threshold_rows(y, marked) -> np.ndarray:
+    """Where to choose a threshold: the marked samples where they hold
+    `MIN_THRESHOLD_CLASS` of each class, else every sample."""
+    if marked is None or min(np.sum(y[marked] > 0), np.sum(y[marked] < 0)) < MIN_THRESHOLD_CLASS:
+        return np.ones(len(y), bool)
+    return marked
+
+
+def select_hyperparameters(x, y, marked=None, kernel="rbf", backend="jax",
+                           target_precision=0.98, seed=0, class_weight=None):
+    """(C, gamma, table): the candidate (`SEARCH_C` x `SEARCH_GAMMA_SCALE`; C alone for the
+    linear kernel) with the best mean recall over `SEARCH_FOLDS` stratified folds of
+    standardized `x`, each fold's threshold the lowest reaching `target_precision` on its
+    `marked` samples (as `train` chooses it). `table`: every candidate's mean recall."""
+    from sklearn.model_selection import StratifiedKFold
+
+    from learning.kernels import resolve_gamma
+
+    scale = resolve_gamma("scale", x)
+    gammas = (1.0,) if kernel == "linear" else SEARCH_GAMMA_SCALE
+    folds = list(StratifiedKFold(SEARCH_FOLDS, shuffle=True, random_state=seed).split(x, y))
+    table = []
+    for C in SEARCH_C:
+        for factor in gammas:
+            recalls = []
+            for fit, held in folds:
+                clf = make_classifier(backend, kernel, C, factor * scale, class_weight)
+                scores = clf.fit(x[fit], y[fit]).decision_function(x[held])
+                rows = _threshold_rows(y[held], None if marked is None else marked[held])
+                threshold = metrics.choose_threshold(scores[rows], y[held][rows],
+                                                     target_precision, 0.0)
+                recalls.append(metrics.report(scores[rows], y[held][rows], threshold)["recall"])
+            table.append({"C": C, "gamma": factor * scale, "gamma_scale": factor,
+                          "recall": round(float(np.mean(recalls)), 4)})
+    best = max(table, key=lambda row: row["recall"])  # ties: the first, the smaller C
+    return best["C"], best["gamma"], table
 
 
 def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_weight=None,
@@ -92,23 +138,31 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
     """Fits and saves a learned pre-condition. `threshold_on`: a boolean per sample of
     `data` (in load order); the threshold is then chosen on the held-out samples it marks
     (those the pre-condition will be asked about), where they hold at least
-    `MIN_THRESHOLD_CLASS` of each class, else on every held-out sample."""
+    `MIN_THRESHOLD_CLASS` of each class, else on every held-out sample. `C` None: C and
+    gamma are chosen on the training split (`select_hyperparameters`, folds marked alike)."""
     x, y, meta = _load(data)
     _check_classes(y)
     fit_rows, val_rows = train_test_split(np.arange(len(y)), test_size=0.25,
                                           random_state=seed, stratify=y)
     x_fit, y_fit, x_val, y_val = x[fit_rows], y[fit_rows], x[val_rows], y[val_rows]
     mean, scale = _scaling(x_fit)
+    search = None
+    if C is None:
+        marked_fit = None if threshold_on is None else np.asarray(threshold_on, bool)[fit_rows]
+        start = time.perf_counter()
+        C, gamma, table = select_hyperparameters((x_fit - mean) / scale, y_fit, marked_fit,
+                                                 kernel, backend, target_precision, seed,
+                                                 class_weight)
+        search = {"candidates": table, "seconds": round(time.perf_counter() - start, 1)}
     clf = make_classifier(backend, kernel, C, gamma, class_weight, solver)
     start = time.perf_counter()
     clf.fit((x_fit - mean) / scale, y_fit)
     seconds = time.perf_counter() - start
     val_scores = clf.decision_function((x_val - mean) / scale)
-    chosen, on = np.ones(len(y_val), bool), "every held-out sample"
-    if threshold_on is not None:
-        marked = np.asarray(threshold_on, bool)[val_rows]
-        if min(np.sum(y_val[marked] > 0), np.sum(y_val[marked] < 0)) >= MIN_THRESHOLD_CLASS:
-            chosen, on = marked, f"{int(marked.sum())} marked held-out samples"
+    marked = None if threshold_on is None else np.asarray(threshold_on, bool)[val_rows]
+    chosen = _threshold_rows(y_val, marked)
+    on = "every held-out sample" if chosen is not marked \
+        else f"{int(marked.sum())} marked held-out samples"
     threshold = metrics.choose_threshold(val_scores[chosen], y_val[chosen], target_precision,
                                          min_recall)
     at_threshold = metrics.report(val_scores, y_val, threshold)
@@ -118,7 +172,7 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
             "validation_marked": metrics.report(val_scores[chosen], y_val[chosen], threshold),
             "dataset": [str(d) for d in data] if isinstance(data, (list, tuple)) else str(data),
             "n_samples": int(len(y)), "base_rate": round(float(np.mean(y > 0)), 4),
-            "C": C, "gamma": str(gamma)}
+            "C": C, "gamma": str(gamma), **({"search": search} if search else {})}
     pre = as_precondition(clf, meta, mean, scale, threshold, info)
     pre.save(out)
     return {"out": str(out), "kernel": kernel, "backend": backend, **info,

@@ -151,3 +151,25 @@ def test_com_acceleration_is_zero_standing_and_gravity_in_free_fall(planar):
     assert np.linalg.norm(standing.com_acc) < 0.5
     np.testing.assert_allclose(falling.com_acc, [0.0, 0.0, -9.81], atol=1e-3)
     assert not bool(falling.contacts.foot_l)
+
+
+@pytest.mark.parametrize("name", ["planar", pytest.param("skeleton", marks=pytest.mark.slow)])
+def test_a_figure_that_turned_over_once_has_the_features_of_one_that_did_not(name):
+    """The root's orientation in the features: one value per orientation (a planar pitch
+    2 pi further, a quaternion of the other sign, is the same pose)."""
+    from mjx_compose.features import features
+
+    model = mjx_compose.load_model(name)
+    qpos, qvel = random_states(model, seed=3)
+    turned = qpos.copy()
+    if model.planar:
+        turned[:, 2] += 2 * np.pi * np.where(np.arange(N_STATES) % 2, 1, -1)
+    else:
+        turned[:, 3:7] *= -1
+
+    def one(q, v):
+        data = physics.make_data(model, q, v)
+        return features(model, data, sensors.read(model, data))
+
+    batch = jax.jit(jax.vmap(one))
+    np.testing.assert_allclose(batch(turned, qvel), batch(qpos, qvel), atol=2e-5)

@@ -127,3 +127,18 @@ def test_single_class_dataset_is_refused(data_dir, tmp_path):
         np.savez(shard, **arrays)
     result = cli("train", "--data", str(folder), "--out", str(tmp_path / "pre"))
     assert result.returncode == 2 and "single class" in result.stderr
+
+
+def test_without_a_C_train_keeps_the_candidate_with_the_best_cross_validated_recall(
+        data_dir, tmp_path):
+    from learning import train
+
+    result = train.train(data_dir, tmp_path / "pre", C=None, target_precision=0.95)
+    table = result["search"]["candidates"]
+    assert len(table) == len(train.SEARCH_C) * len(train.SEARCH_GAMMA_SCALE)
+    best = max(table, key=lambda row: row["recall"])
+    assert (result["C"], float(result["gamma"])) == (best["C"], best["gamma"])
+    pre = precondition.load(tmp_path / "pre")
+    assert np.isclose(pre.kernel.gamma, best["gamma"])
+    # The held-out threshold is still chosen, and reaches the target, on the other quarter.
+    assert result["validation"]["precision"] >= 0.95

@@ -488,7 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=checks.seed, default=ls.seed,
                    help="sampler seed (round R uses seed + R - 1) and split seed")
     p.add_argument("--kernel", default=ls.kernel, help=f"one of {names['kernels']}")
-    p.add_argument("--C", type=checks.positive, default=ls.C, help="SVM regularization")
+    p.add_argument("--C", type=checks.positive, default=ls.C,
+                   help="SVM regularization, with gamma 'scale' (default: C and gamma chosen "
+                   "per controller by cross-validation)")
     p.add_argument("--target-precision", type=checks.fraction, default=ls.target_precision,
                    help="each threshold reaches this precision on held-out samples")
     p.add_argument("--overwrite", action="store_true",

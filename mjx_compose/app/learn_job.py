@@ -63,7 +63,7 @@ class LearnSettings:
     n: int = 2048  # samples per controller per round
     seed: int = 0  # sampler seed of round 1 (round R: seed + R - 1)
     kernel: str = "rbf"
-    C: float = 10.0
+    C: float | None = None  # None: C and gamma chosen per controller (`train.select_hyperparameters`)
     target_precision: float = 0.98
     sampler: dict = dataclasses.field(default_factory=lambda: default_sampler_config().to_dict())
 
@@ -220,7 +220,9 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                    own_precision=result["validation_marked"]["precision"],
                    own_recall=result["validation_marked"]["recall"],
                    n_validation=result["n_validation"], support_vectors=result["n_support"],
-                   train_s=result["train_seconds"])
+                   C=result["C"], gamma=float(result["gamma"]),
+                   train_s=round(result["train_seconds"]
+                                 + result.get("search", {}).get("seconds", 0.0), 1))
 
 
 WIDER = "-wider"  # the folder suffix of a round's samples under `wider_config`
@@ -378,6 +380,10 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
     return starts
 
 
+def _hyper(row: dict) -> str:
+    return "-" if "C" not in row else f"{row['C']:g}, {row['gamma']:.3g}"
+
+
 def report_table(report: dict) -> str:
     """Held-out: a quarter of each controller's samples; "own": those of them that started
     from its own hand-over states, where the threshold is chosen when they are enough."""
@@ -385,12 +391,12 @@ def report_table(report: dict) -> str:
         return "-" if p is None or p != p else f"{p:.3f} / {r:.3f}"
 
     lines = ["| controller | samples | base rate | held-out precision / recall | own hand-over "
-             "starts | support vectors | sampling s | training s |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "starts | C, gamma | support vectors | sampling s | training s |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for row in report["controllers"]:
         own = pr(row.get("own_precision"), row.get("own_recall")) \
             if row.get("threshold_on", "").endswith("marked held-out samples") else "too few"
         lines.append(f"| {row['controller']} | {row['samples']} | {row['base_rate']:.2f} | "
                      f"{pr(row['precision'], row['recall'])} | {own} | "
-                     f"{row['support_vectors']} | {row['sample_s']:.0f} | {row['train_s']:.1f} |")
+                     f"{_hyper(row)} | {row['support_vectors']} | {row['sample_s']:.0f} | {row['train_s']:.1f} |")
     return "\n".join(lines)
