@@ -243,17 +243,35 @@ def handover_rows(chain: str = "manual") -> tuple[list[str], dict | None]:
 
 
 def learn_rows(env: dict) -> list[str]:
+    def hyper(r):
+        return "-" if "C" not in r else f"{r['C']:g}, {r['gamma']:.3g}"
+
     return [f"| {r['controller']} | {r['samples']} | {r['base_rate']:.2f} | {r['precision']:.3f}"
-            f" / {r['recall']:.3f} | {r['support_vectors']} | {r['sample_s']:.0f} "
+            f" / {r['recall']:.3f} | {hyper(r)} | {r['support_vectors']} | {r['sample_s']:.0f} "
             f"| {r['train_s']:.1f} |" for r in env["results"]["learn"]["controllers"]]
+
+
+def label_noise_lines() -> list[str]:
+    env = _read("label_noise")
+    if env is None:
+        return []
+    r = env["results"]
+    shares = ", ".join(f"{name} {row['flip_share'] * 100:.1f}%"
+                       for name, row in sorted(r["controllers"].items()))
+    samples = max(row["samples"] for row in r["controllers"].values())
+    return [f"How often a label is a coin toss (`python benchmarks/label_noise.py`): of "
+            f"{samples} samples of each controller sampled on the floor, the share whose "
+            f"label changes when the start moves {r['shift_m']:g} m along the floor, a move "
+            f"that changes only rounding: {shares}. Where a few percent flip, no threshold "
+            f"reaches 0.98 precision at a high recall.", ""]
 
 
 HANDOVER_HEAD = ["| controller | states (successes) | manual precision / recall "
                  "| learned precision / recall | learned AUC |",
                  "| --- | --- | --- | --- | --- |"]
 LEARN_HEAD = ["| controller | samples | base rate | held-out precision / recall "
-              "| support vectors | sampling s | training s |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+              "| C, gamma | support vectors | sampling s | training s |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
 
 
 def boundary_rows() -> tuple[list[str], dict | None]:
@@ -320,6 +338,7 @@ def readme_block() -> str:
             learned += ["The same pre-conditions on "
                         + _handover_caption(hand_env, "stunt:manual"), "", *HANDOVER_HEAD,
                         *stunt_hand, ""]
+        learned += label_noise_lines()
     runs = 100
     if sup_env is not None:
         runs = next(iter(sup_env["results"]["manual"]["bands"].values()))["runs"]
@@ -336,6 +355,7 @@ def readme_block() -> str:
              "Regenerate: `python benchmarks/supervisor.py --runs 300 --first-seed 2000 --out "
              "benchmarks/results/supervisor_2000.json --preconditions "
              "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
+             "runs/planar-learned`, `python benchmarks/label_noise.py --learned "
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
              "`python benchmarks/repertoire.py`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
@@ -408,6 +428,7 @@ def results_page() -> str:
             rows, _ = handover_rows(chain)
             if rows:
                 out += [_handover_caption(env, chain), "", *HANDOVER_HEAD, *rows, ""]
+        out += label_noise_lines()
     rows, env = boundary_rows()
     if env is not None:
         r = env["results"]
