@@ -5,6 +5,7 @@ the cost of one tick and of the bid inside it, and the same run's physics alone 
 MuJoCo C (`mujoco.rollout`) as the peer. Writes benchmarks/results/supervisor.json.
 
     python benchmarks/supervisor.py [--runs 100] [--preconditions runs/planar-learned/preconditions]
+        [--variants manual,learned,learned-only]
     # pushes the controllers were never tuned on (the default seeds 0-99 were looked at):
     python benchmarks/supervisor.py --first-seed 2000 --out benchmarks/results/supervisor_2000.json
 
@@ -138,7 +139,14 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=0,
                         help="pushes from seeds FIRST.. (e.g. 2000: pushes no tuning saw)")
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    parser.add_argument("--variants", default="manual,learned,learned-only",
+                        help="which of manual, learned (manual answers outside the learned "
+                        "data), learned-only to run")
     args = parser.parse_args()
+    wanted = args.variants.split(",")
+    unknown = set(wanted) - {"manual", "learned", "learned-only"}
+    if unknown:
+        parser.error(f"unknown variants: {', '.join(sorted(unknown))}")
     model = load_model("planar")
     names = controller_names("planar")
     results = {"model": "planar", "seconds": SECONDS, "push_seconds": PUSH_DURATION}
@@ -147,6 +155,7 @@ def main() -> None:
         learned = load_preconditions(model, args.preconditions, names)
         variants["learned"] = (learned, "manual")
         variants["learned-only"] = (learned, "no")
+    variants = {k: v for k, v in variants.items() if k in wanted}
     for label, (learned, outside) in variants.items():
         start = time.perf_counter()
         supervisor = Supervisor(model, [make_controller(model, n) for n in names], learned,
