@@ -63,7 +63,7 @@ class LearnSettings:
     n: int = 2048  # samples per controller per round
     seed: int = 0  # sampler seed of round 1 (round R: seed + R - 1)
     kernel: str = "rbf"
-    C: float | None = None  # None: C and gamma chosen per controller (`train.select_hyperparameters`)
+    C: float | None = None  # None: C and gamma per controller (`train.select_hyperparameters`)
     target_precision: float = 0.98
     sampler: dict = dataclasses.field(default_factory=lambda: default_sampler_config().to_dict())
 
@@ -398,5 +398,6 @@ def report_table(report: dict) -> str:
             if row.get("threshold_on", "").endswith("marked held-out samples") else "too few"
         lines.append(f"| {row['controller']} | {row['samples']} | {row['base_rate']:.2f} | "
                      f"{pr(row['precision'], row['recall'])} | {own} | "
-                     f"{_hyper(row)} | {row['support_vectors']} | {row['sample_s']:.0f} | {row['train_s']:.1f} |")
+                     f"{_hyper(row)} | {row['support_vectors']} | {row['sample_s']:.0f} | "
+                     f"{row['train_s']:.1f} |")
     return "\n".join(lines)
