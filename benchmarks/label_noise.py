@@ -34,10 +34,11 @@ RESULTS = pathlib.Path(__file__).parent / "results" / "label_noise.json"
 
 
 def start_states(model, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(qpos, qvel) of samples from their features, the root at x = 0."""
+    """(qpos, qvel) of samples from their features, the root at the origin."""
     nq, nv = model.mj_model.nq, model.mj_model.nv
-    qpos = np.concatenate([np.zeros((len(x), 1), np.float32), x[:, :nq - 1]], axis=1)
-    return qpos, x[:, nq - 1:nq - 1 + nv].copy()
+    drop = 1 if model.planar else 2  # the horizontal root position the features leave out
+    qpos = np.concatenate([np.zeros((len(x), drop), np.float32), x[:, :nq - drop]], axis=1)
+    return qpos, x[:, nq - drop:nq - drop + nv].copy()
 
 
 def flip_rate(model, controller, folder: pathlib.Path, samples: int, shift: float) -> dict:
