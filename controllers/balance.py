@@ -6,7 +6,7 @@ of mass sits over the middle of the feet). For small perturbations the stiff ank
 servos alone restore it; for larger ones the ankle targets are also driven by the
 centre of mass's horizontal offset from its equilibrium and its velocity, so the
 ankles actuate against the fall. On the skeleton the same feedback acts sideways
-through the hips' ab/adduction.
+through the hips' ab/adduction, in the figure's heading frame (it may face any way).
 
 Observation: the shared `Sensors` (COM position, velocity, acceleration, support
 polygon margin, foot contacts, pelvis up vector).
@@ -36,7 +36,7 @@ from mjx_compose import fused
 from mjx_compose.controller import Controller
 from controllers.margins import horizontal, soft_min, upright_margin
 from mjx_compose.physics import Command
-from mjx_compose.sensors import feet_margin, support_centre
+from mjx_compose.sensors import feet_margin, heading_frame, support_centre
 
 
 @dataclass(frozen=True)
@@ -138,6 +138,7 @@ class BalanceController(Controller):
 
     def act(self, sensors, state, memory, t):
         c = self.config
+        sensors = heading_frame(self.model, sensors)  # x forward, y to the figure's left
         error = self._com_error(sensors)
         offset = jnp.clip(c.com_gain * error + c.velocity_gain * sensors.com_vel[:2],
                           -c.max_ankle_offset, c.max_ankle_offset)

@@ -10,12 +10,14 @@ import numpy as np
 
 from mjx_compose.controller import Controller
 from mjx_compose.physics import Command, joint_angles
+from mjx_compose.sensors import heading_frame
 
 
 class PoseController(Controller):
     """A controller that plays a `PoseFSM` (`self.fsm`, built by the subclass), with an
     optional per-step `adjust` of the command (feedback on top of the poses) and `pace`
-    of its clock (feedback on how fast the poses are played)."""
+    of its clock (feedback on how fast the poses are played). The poses are sagittal: on
+    the skeleton the feedback reads the sensors in the figure's heading frame."""
 
     fsm: "PoseFSM"
 
@@ -26,6 +28,7 @@ class PoseController(Controller):
 
     def act(self, sensors, state, memory, t):
         angles = joint_angles(self.model, state.qpos)
+        sensors = heading_frame(self.model, sensors)
         pace = self.pace(sensors, state, memory)
         command, memory = self.fsm.step(sensors, state, memory, angles, self.model.dt, pace)
         return self.adjust(command, sensors, state, memory), memory

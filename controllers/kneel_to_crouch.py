@@ -34,6 +34,7 @@ from controllers.prone_to_kneel import kneeling
 from mjx_compose import fused
 from controllers.fsm import PoseController, PoseFSM
 from controllers.margins import ankle_com_offset, both_feet_down, sign_margin
+from mjx_compose.sensors import heading_frame
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,7 @@ class KneelToCrouch(PoseController):
         self._ankles = np.array(model.flexion_indices("ankle"))
 
     def pre(self, sensors, state):
-        return sign_margin(kneeling(sensors))
+        return sign_margin(kneeling(heading_frame(self.model, sensors)))
 
     def post(self, sensors, state, memory=None):
         return squatting(sensors, self.config.min_squat_height, self.config.settled_speed)
@@ -111,7 +112,7 @@ class KneelToCrouch(PoseController):
         c = sensors.contacts
         # Back on hands and knees once the squat is under way: the sit-back failed, and
         # starting over (a new bid) beats waiting out the time limit.
-        knelt_again = (memory.phase >= 3) & kneeling(sensors)
+        knelt_again = (memory.phase >= 3) & kneeling(heading_frame(self.model, sensors))
         return (~c.head & ~c.torso & (sensors.facing[2] < 0.5) & ~knelt_again
                 & (memory.elapsed < self.config.time_limit))
 

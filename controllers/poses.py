@@ -15,11 +15,11 @@ STAND_KP = {"waist": 500, "neck": 200, "head": 80, "shoulder": 60, "elbow": 40, 
 STAND_KD = {"waist": 40, "neck": 12, "head": 4, "shoulder": 5, "elbow": 3, "wrist": 1,
             "hip": 60, "knee": 60, "ankle": 40}
 # Gains for getting up off the ground (the get-up searches ran with these, per-controller
-# overrides noted where they differ).
-GROUND_KP = {"waist": 300, "neck": 100, "head": 40, "shoulder": 120, "elbow": 90, "hip": 300,
-             "knee": 300, "ankle": 60}
-GROUND_KD = {"waist": 30, "neck": 8, "head": 3, "shoulder": 10, "elbow": 8, "hip": 25,
-             "knee": 25, "ankle": 5}
+# overrides noted where they differ). The skeleton's wrists carry its weight on the hands.
+GROUND_KP = {"waist": 300, "neck": 100, "head": 40, "shoulder": 120, "elbow": 90, "wrist": 40,
+             "hip": 300, "knee": 300, "ankle": 60}
+GROUND_KD = {"waist": 30, "neck": 8, "head": 3, "shoulder": 10, "elbow": 8, "wrist": 3,
+             "hip": 25, "knee": 25, "ankle": 5}
 
 
 def standing_pose(model: Model) -> np.ndarray:
@@ -93,14 +93,18 @@ def placed_qpos(model: Model, angles: np.ndarray, pitch: float, clearance: float
     mj, data = model.mj_model, mujoco.MjData(model.mj_model)
     qpos = mj.qpos0.copy()
     qpos[model.actuated_qpos] = angles
-    qpos[2] = pitch
+    if model.planar:
+        qpos[2] = pitch
+    else:  # about the y axis, the figure still facing +x
+        qpos[3:7] = [np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0]
+    height = 1 if model.planar else 2
     data.qpos[:] = qpos
     mujoco.mj_kinematics(mj, data)
     mujoco.mj_collision(mj, data)
     geoms = [mj.pair_geom2[i] if mj.pair_geom1[i] == 0 else mj.pair_geom1[i]
              for i in range(mj.npair)]
     lowest = min(_geom_bottom(mj, data, g) for g in geoms)
-    qpos[1] += clearance - lowest
+    qpos[height] += clearance - lowest
     return qpos
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from controllers import poses
 from controllers.fsm import PoseController, PoseFSM
 from controllers.margins import horizontal, soft_min
+from mjx_compose.sensors import heading_frame
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,8 @@ def lying_margin(sensors, face_down: bool, max_face_angle_deg: float, max_height
 
 
 def kneeling(sensors) -> jnp.ndarray:
-    """On hands and knees, slow: the kneel that kneel-to-crouch starts from."""
+    """On hands and knees, slow: the kneel that kneel-to-crouch starts from (sensors in
+    the heading frame, `heading_frame`)."""
     c = sensors.contacts
     pitch_ok = (sensors.up[0] > np.sin(np.deg2rad(45))) & (sensors.up[2] > np.cos(np.deg2rad(85)))
     h = sensors.pelvis_pos[2]
@@ -82,7 +84,7 @@ class ProneToKneel(PoseController):
         return lying_margin(sensors, True, c.max_face_angle_deg, c.max_height, c.max_speed)
 
     def post(self, sensors, state, memory=None):
-        return kneeling(sensors)
+        return kneeling(heading_frame(self.model, sensors))
 
     def expected(self, sensors, state, memory):
         return (sensors.facing[2] < 0.2) & (memory.elapsed < self.config.time_limit)

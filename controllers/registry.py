@@ -28,7 +28,11 @@ REGISTRY: dict[str, dict[str, type]] = {
                "double-stance-to-crouch": DoubleStanceToCrouch, "walk": Walk,
                "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch,
                "plunge-and-roll": PlungeAndRoll},
-    "skeleton": {"default": DefaultController, "balance": BalanceController},
+    # The skeleton's get-up plays the planar poses in its heading frame
+    # (`sensors.heading_frame`); its other controllers are the planar robot's only so far.
+    "skeleton": {"default": DefaultController, "balance": BalanceController,
+                 "prone-to-kneel": ProneToKneel, "supine-to-kneel": SupineToKneel,
+                 "kneel-to-crouch": KneelToCrouch, "crouch-to-stand": CrouchToStand},
 }
 
 

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from controllers import poses
 from controllers.prone_to_kneel import kneeling, lying_margin
 from controllers.fsm import PoseController, PoseFSM
+from mjx_compose.sensors import heading_frame
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,7 @@ class SupineToKneel(PoseController):
         return lying_margin(sensors, False, c.max_face_angle_deg, c.max_height, c.max_speed)
 
     def post(self, sensors, state, memory=None):
-        return kneeling(sensors)
+        return kneeling(heading_frame(self.model, sensors))
 
     def expected(self, sensors, state, memory):
         c = self.config

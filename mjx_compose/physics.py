@@ -143,3 +143,15 @@ def standing_qpos(model: Model, angles: np.ndarray, pitch: float = 0.0,
         qpos[1] -= centre[1]
         qpos[2] -= bottoms.min() + clearance
     return qpos
+
+
+def turned(model: Model, qpos: np.ndarray, yaw: float) -> np.ndarray:
+    """The same figure turned by `yaw` (rad, counter-clockwise seen from above) about the
+    vertical through its root: only the skeleton can face another way."""
+    if model.planar:
+        raise ValueError("the planar robot always faces +x")
+    qpos = np.array(qpos, np.float64)
+    c, s = np.cos(yaw / 2), np.sin(yaw / 2)
+    w, x, y, z = qpos[3:7]
+    qpos[3:7] = [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
+    return qpos

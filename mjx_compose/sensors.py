@@ -257,3 +257,30 @@ def from_sensordata(model: Model, sensordata, com_acc, pelvis_acc) -> Sensors:
         ground_profile=profile,
         ground=jnp.asarray(ground, jnp.float32),
     )
+
+
+def heading_frame(model: Model, sensors: Sensors) -> Sensors:
+    """The sensors turned about the vertical so that the figure faces +x, as the planar
+    robot always does: what a controller written in the sagittal plane reads on the
+    skeleton. The heading is the horizontal direction square to the pelvis's lateral
+    axis, which stays level whether the figure stands, kneels or lies face up or down.
+    Positions turn about the world's origin (differences between them are what the
+    controllers use); margins, contacts and the ground are unchanged. The planar
+    robot's sensors come back as they are."""
+    if model.planar:
+        return sensors
+    lateral = jnp.cross(sensors.up, sensors.facing)  # the pelvis's y axis
+    forward = jnp.stack([lateral[1], -lateral[0]])
+    norm = jnp.linalg.norm(forward)
+    cos, sin = jnp.where(norm > 1e-6, forward / jnp.maximum(norm, 1e-6), jnp.array([1.0, 0.0]))
+
+    def turn(v):
+        x, y = v[..., 0], v[..., 1]
+        return jnp.stack([cos * x + sin * y, cos * y - sin * x, v[..., 2]], axis=-1)
+
+    return sensors._replace(
+        com_pos=turn(sensors.com_pos), com_vel=turn(sensors.com_vel),
+        com_acc=turn(sensors.com_acc), pelvis_pos=turn(sensors.pelvis_pos),
+        pelvis_vel=turn(sensors.pelvis_vel), pelvis_acc=turn(sensors.pelvis_acc),
+        support_vertices=turn(sensors.support_vertices), facing=turn(sensors.facing),
+        up=turn(sensors.up))

@@ -69,16 +69,24 @@ SPRING_MAX_VIOLATION_DEG = 4.5
 TORQUE = {"head": 60, "neck": 100, "waist": 300, "shoulder": 120, "elbow": 90,
           "wrist": 40, "hip": 300, "knee": 300, "ankle": 200}
 
-OPTION = (
-    '<option timestep="0.002" integrator="implicitfast" iterations="3" ls_iterations="6"'
-    ' cone="pyramidal" jacobian="dense"/>'
-)
+# The friction cone: MuJoCo's pyramid (condim 3) holds mu along the contact frame's two
+# axes but only mu / sqrt(2) between them, so a 3D figure's friction would depend on which
+# way it faces (a skeleton pushing up on its hands slid and rolled over when turned 1 rad,
+# and got up when turned 0). The planar robot moves along one axis only.
+CONE = {True: "pyramidal", False: "elliptic"}
+
+
+def option(planar: bool) -> str:
+    return ('<option timestep="0.002" integrator="implicitfast" iterations="3" ls_iterations="6"'
+            f' cone="{CONE[planar]}" jacobian="dense"/>')
+
+
 SOLVER_NOTE = """\
   Solver: implicitfast (PD damping and joint damping integrated implicitly), dt 2 ms,
   3 solver iterations and 6 line-search steps: MJX on CPU costs grow with both, and
   docs/design.md records default settings 8x slower. Contacts are explicit sphere/capsule
   pairs (heel and toe: lateral capsules, 2 contacts each) with the floor only (no
-  self-collision), condim 3, friction 0.6, pyramidal cone. The sensors count a
+  self-collision), condim 3, friction 0.6, {cone} cone{cone_why}. The sensors count a
   geom within 5 mm of the floor as touching (MJX ignores a pair's `gap`, so the
   tolerance lives in the sensors, not in a contact margin).
   Armature 0.05 kg m^2 on every actuated joint keeps stiff PD on light segments stable."""
@@ -282,6 +290,7 @@ def build(planar: bool) -> str:
 def render(w: Writer, body: list[str]) -> str:
     name = "planar" if w.planar else "skeleton"
     dof = 16 if w.planar else 37
+    cone_why = "" if w.planar else " (isotropic: a pyramid's friction depends on the heading)"
     pairs = "\n    ".join(f'<pair geom1="floor" geom2="{g}"/>' for g in w.pairs)
     motors = "\n    ".join(
         f'<motor name="{j}" joint="{j}" ctrlrange="{-t} {t}"/>' for j, t in w.actuated)
@@ -311,11 +320,11 @@ def render(w: Writer, body: list[str]) -> str:
   of v degrees past a limit, v capped at {SPRING_MAX_VIOLATION_DEG} deg (so at most
   {SPRING_SCALE * (math.exp(SPRING_RATE * SPRING_MAX_VIOLATION_DEG) - 1):.0f} N m), plus the limit damping in physics.py.
   Torque limits (N m) are the motors' ctrlrange; PD torques are clipped to them.
-{SOLVER_NOTE}
+{SOLVER_NOTE.format(cone=CONE[w.planar], cone_why=cone_why)}
 -->
 <mujoco model="{name}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  {OPTION}
+  {option(w.planar)}
   <size memory="4M"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <default>

@@ -22,14 +22,14 @@
   3 solver iterations and 6 line-search steps: MJX on CPU costs grow with both, and
   docs/design.md records default settings 8x slower. Contacts are explicit sphere/capsule
   pairs (heel and toe: lateral capsules, 2 contacts each) with the floor only (no
-  self-collision), condim 3, friction 0.6, pyramidal cone. The sensors count a
+  self-collision), condim 3, friction 0.6, elliptic cone (isotropic: a pyramid's friction depends on the heading). The sensors count a
   geom within 5 mm of the floor as touching (MJX ignores a pair's `gap`, so the
   tolerance lives in the sensors, not in a contact margin).
   Armature 0.05 kg m^2 on every actuated joint keeps stiff PD on light segments stable.
 -->
 <mujoco model="skeleton">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast" iterations="3" ls_iterations="6" cone="pyramidal" jacobian="dense"/>
+  <option timestep="0.002" integrator="implicitfast" iterations="3" ls_iterations="6" cone="elliptic" jacobian="dense"/>
   <size memory="4M"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <default>

@@ -37,7 +37,7 @@ def test_push_start_and_duration_are_honoured():
     (["--scenario", "push-recovery", "--command", "soon:crouch"], "malformed command"),
     (["--scenario", "push-recovery", "--push-band", "huge"], "unknown push band"),
     (["--scenario", "push-recovery", "--push-duration", "-1"], "--push-duration: expected a non-negative"),
-    (["--scenario", "getup-prone", "--model", "skeleton"], "get-up repertoire"),
+    (["--scenario", "walk", "--model", "skeleton"], "needs walk"),
     (["--scenario", "push-recovery", "--preconditions", "no/such/folder"], "not a folder"),
 ])
 def test_bad_scenario_input_exits_2_with_one_line(args, message):

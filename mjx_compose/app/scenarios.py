@@ -155,9 +155,6 @@ def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
         qpos, qvel = poses.standing_state(model)
     elif scenario in ("walk", "stunt"):
         qpos, qvel = swaying_state(model, seed)
-    elif not model.planar:
-        raise UserError(f"scenario {scenario!r} needs the planar robot's get-up repertoire; "
-                        "the skeleton has balance and default only")
     else:
         return poses.lying_state(model, face_down=scenario == "getup-prone")
     qpos = qpos.copy()
@@ -593,8 +590,8 @@ def describe(result: dict) -> str:
             lines.append("fell on the way (the pelvis came below "
                          f"{FALLEN_PELVIS_HEIGHT} m)")
     if result["model"] == "skeleton":
-        lines.append("(the skeleton's repertoire is balance and default only so far: it does "
-                     "not step, fall or get up)")
+        lines.append("(the skeleton's repertoire so far: balance, default and the get-up; "
+                     "it does not step or fall yet)")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:

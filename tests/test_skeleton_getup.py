@@ -1,0 +1,56 @@
+"""The skeleton gets up as the planar robot does: the same poses, read in its heading frame."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from controllers import make_controller, poses
+from controllers.registry import controller_names
+from mjx_compose import sensors as sensing
+from mjx_compose.physics import turned
+from mjx_compose.supervisor import Supervisor
+from mjx_compose.app.scenarios import run_until_balanced
+
+
+def _sensors(model, qpos):
+    data = mujoco.MjData(model.mj_model)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model.mj_model, data)
+    return sensing.read(model, data)
+
+
+@pytest.mark.parametrize("yaw", [1.0, 2.5, -2.0])
+def test_a_kneeling_figure_turned_about_the_vertical_reads_the_same_in_its_heading_frame(
+        skeleton, yaw):
+    qpos, _ = poses.kneel_state(skeleton)
+    straight = sensing.heading_frame(skeleton, _sensors(skeleton, qpos))
+    other = sensing.heading_frame(skeleton, _sensors(skeleton, turned(skeleton, qpos, yaw)))
+    for field in ("up", "facing", "com_vel"):
+        np.testing.assert_allclose(getattr(other, field), getattr(straight, field), atol=1e-5)
+    # where the COM lies over the hands and knees does not depend on the heading
+    ahead = lambda s: np.asarray(s.com_pos[:2]) - np.asarray(s.support_vertices[:, :2])  # noqa: E731
+    np.testing.assert_allclose(ahead(other), ahead(straight), atol=1e-5)
+    assert np.asarray(straight.up)[0] > 0.7  # pitched forward over the hands
+
+
+def test_the_planar_robots_sensors_are_their_own_heading_frame(planar):
+    qpos, _ = poses.kneel_state(planar)
+    sensors = _sensors(planar, qpos)
+    assert sensing.heading_frame(planar, sensors) is sensors
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("face_down, first", [(True, "prone-to-kneel"),
+                                               (False, "supine-to-kneel")])
+def test_the_skeleton_gets_up_from_lying_turned_a_radian_from_the_world_axes(
+        skeleton, face_down, first):
+    """Turned 1 rad, the hands pushed along a diagonal of the floor's axes: with a
+    pyramidal friction cone they slid and the figure rolled onto its side."""
+    names = controller_names("skeleton")
+    supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
+    qpos, qvel = poses.lying_state(skeleton, face_down=face_down)
+    supervisor.reset(turned(skeleton, qpos, 1.0), qvel)
+    balanced, _ = run_until_balanced(supervisor, 10.0, 0.5)
+    chain = [link["controller"] for link in supervisor.record.chain()]
+    assert balanced, chain
+    assert chain[:4] == [first, "kneel-to-crouch", "crouch-to-stand", "balance"]
