@@ -266,6 +266,25 @@ def label_noise_lines() -> list[str]:
             f"reaches 0.98 precision at a high recall.", ""]
 
 
+def skeleton_getup_lines() -> list[str]:
+    env = _read("skeleton_getup")
+    if env is None:
+        return []
+    r = env["results"]
+    parts = []
+    for scenario, lying in (("getup-prone", "face down"), ("getup-supine", "face up")):
+        b = r[scenario]
+        took = b["seconds_to_balance"]
+        parts.append(f"lying {lying}, {_pct(b['balanced_fraction'])}% of {b['runs']} "
+                     f"(seeds {b['seeds'][0]}-{b['seeds'][1]})"
+                     + (f", balanced after {took['median']:g} s (median; at most "
+                        f"{took['max']:g} s)" if took else ""))
+    return [f"The skeleton's get-up (`mjx-compose run --model skeleton --scenario getup-prone`"
+            f" or `getup-supine`; the seed turns the lying figure to face any way, seeds no "
+            f"tuning looked at), ended upright and balanced within {r['seconds']:g} s: "
+            + "; ".join(parts) + ".", ""]
+
+
 HANDOVER_HEAD = ["| controller | states (successes) | manual precision / recall "
                  "| learned precision / recall | learned AUC |",
                  "| --- | --- | --- | --- | --- |"]
@@ -347,7 +366,8 @@ def readme_block() -> str:
              "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning, "
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
-             *walk, *stunt, *repertoire_lines(readme=True), "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
+             *walk, *stunt, *repertoire_lines(readme=True), *skeleton_getup_lines(),
+             "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
              *SAMPLER_HEAD, *samp, "",
              "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
              "(largest size per kernel):", "", *SVM_HEAD,
@@ -357,7 +377,7 @@ def readme_block() -> str:
              "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
              "runs/planar-learned`, `python benchmarks/label_noise.py --learned "
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
-             "`python benchmarks/repertoire.py`, "
+             "`python benchmarks/repertoire.py`, `python benchmarks/skeleton_getup.py`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
@@ -412,6 +432,15 @@ def results_page() -> str:
                     for f in env["results"][label]["failures"]]
         if failures:
             out += ["Stunts not completed:", "", *failures[:12], ""]
+    env = _read("skeleton_getup")
+    if env is not None:
+        out += ["## The skeleton's get-up", "", f"`{env.get('command')}` ({_machine(env)})", "",
+                *skeleton_getup_lines()]
+        failures = [f"- {scenario}, seed {seed}: {chain}"
+                    for scenario in ("getup-prone", "getup-supine")
+                    for seed, chain in env["results"][scenario]["failures"].items()]
+        if failures:
+            out += ["Runs that did not end balanced:", "", *failures[:12], ""]
     lines = repertoire_lines(readme=False)
     if lines:
         env = _read("repertoire")

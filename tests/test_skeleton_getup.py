@@ -54,3 +54,19 @@ def test_the_skeleton_gets_up_from_lying_turned_a_radian_from_the_world_axes(
     chain = [link["controller"] for link in supervisor.record.chain()]
     assert balanced, chain
     assert chain[:4] == [first, "kneel-to-crouch", "crouch-to-stand", "balance"]
+
+
+def test_the_seed_turns_a_lying_skeleton_and_the_planar_robot_keeps_facing_x(skeleton, planar):
+    from mjx_compose.app.scenarios import lying_heading, start_state
+
+    headings = []
+    for seed in (0, 3, 11):
+        qpos, _ = start_state(skeleton, "getup-supine", seed)
+        sensors = _sensors(skeleton, qpos)
+        lateral = np.cross(np.asarray(sensors.up), np.asarray(sensors.facing))
+        heading = np.arctan2(-lateral[0], lateral[1])
+        assert abs(np.angle(np.exp(1j * (heading - lying_heading(seed))))) < 1e-3
+        headings.append(heading)
+    assert abs(headings[0]) < 1e-3 and len({round(h, 2) for h in headings}) == 3
+    np.testing.assert_array_equal(start_state(planar, "getup-supine", 3)[0],
+                                  poses.lying_state(planar, face_down=False)[0])

@@ -4,8 +4,9 @@
                  magnitude (`PUSH_BANDS`, all bands by default) and direction (forward or
                  backward on the planar robot, any horizontal direction on the skeleton),
                  or the given force and direction;
-  getup-prone    lying face down at rest;
-  getup-supine   lying face up at rest;
+  getup-prone    lying face down at rest (the skeleton facing a way the seed draws,
+                 `lying_heading`);
+  getup-supine   lying face up at rest (likewise);
   sit-and-rise   standing and balanced in front of a chair (its seat's front edge
                  `chair_gap` m behind the ankles, `seat_height` m high); the user asks for
                  stand-to-sit at `SIT_COMMAND` s and for sit-to-crouch `SIT_SECONDS` later;
@@ -42,6 +43,7 @@ import numpy as np
 from mjx_compose.app.viewer import rerun_command
 from mjx_compose.errors import UserError, unknown_name
 from mjx_compose.model import Model, load_model, with_scene
+from mjx_compose.physics import turned
 from mjx_compose.scene import SEAT_HEIGHT, Box, Scene, chair, figure_clear_of, stairs
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
@@ -156,10 +158,19 @@ def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
     elif scenario in ("walk", "stunt"):
         qpos, qvel = swaying_state(model, seed)
     else:
-        return poses.lying_state(model, face_down=scenario == "getup-prone")
+        qpos, qvel = poses.lying_state(model, face_down=scenario == "getup-prone")
+        if model.planar:
+            return qpos, qvel
+        return turned(model, qpos, lying_heading(seed)), qvel
     qpos = qpos.copy()
     qpos[1 if model.planar else 2] += level
     return qpos, qvel
+
+
+def lying_heading(seed: int) -> float:
+    """The way a lying skeleton faces in a get-up scenario (rad): uniform, drawn from the
+    seed (seed 0: along +x)."""
+    return 0.0 if seed == 0 else float(np.random.default_rng([seed, 3]).uniform(-np.pi, np.pi))
 
 
 FEET_EXTENT = (-0.06, 0.21)  # m: heels to toes, the ankles at x = 0 (standing)
@@ -467,6 +478,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         "model": model_name, "scenario": scenario, "seed": seed,
         "scene": [box._asdict() for box in scene.boxes],
         "layout": {k: v for k, v in layout._asdict().items() if v is not None},
+        **({"lying_heading_deg": round(math.degrees(lying_heading(seed)), 1)}
+           if scenario.startswith("getup") and not model.planar else {}),
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": round(push_start, 3) if pushed else None,
         "push_duration_s": push_duration if pushed else None,

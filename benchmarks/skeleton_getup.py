@@ -1,0 +1,77 @@
+"""The skeleton's get-up scenarios over many seeds: lying face down or face up at rest,
+facing the way the seed draws (`scenarios.lying_heading`); how often it ends upright and
+balanced within 10 s, and how long it takes. Writes benchmarks/results/skeleton_getup.json.
+
+    python benchmarks/skeleton_getup.py [--runs 100] [--first-seed 9000]
+
+Seeds: the get-up's settings were chosen on the starts of docs/tuning.md (seeds 0-19 of a
+script of its own, and 1 rad in the tests); the default seeds 9000-9099 draw headings no
+tuning looked at.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import statistics
+import time
+
+import envelope
+import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
+from controllers import make_controller
+from controllers.registry import controller_names
+from mjx_compose.app.scenarios import run_until_balanced, start_state
+from mjx_compose.model import load_model
+from mjx_compose.supervisor import Supervisor
+
+RESULTS = pathlib.Path(__file__).parent / "results" / "skeleton_getup.json"
+SECONDS, HOLD = 10.0, 0.5
+SCENARIOS = ("getup-prone", "getup-supine")
+
+
+def bench(supervisor: Supervisor, model, scenario: str, seeds: list[int]) -> dict:
+    times, failures, sim, wall = [], {}, 0.0, 0.0
+    for seed in seeds:
+        supervisor.reset(*start_state(model, scenario, seed))
+        began = time.perf_counter()
+        balanced, at = run_until_balanced(supervisor, SECONDS, HOLD)
+        wall += time.perf_counter() - began
+        sim += supervisor.data.time
+        if balanced:
+            times.append(at - HOLD)
+        else:
+            failures[str(seed)] = " > ".join(l["controller"] for l in supervisor.record.chain())
+    out = {"runs": len(seeds), "seeds": [seeds[0], seeds[-1]],
+           "balanced_fraction": round(len(times) / len(seeds), 3),
+           "seconds_to_balance": ({"median": round(statistics.median(times), 2),
+                                   "max": round(max(times), 2)} if times else None),
+           "real_time_factor": round(sim / wall, 2), "failures": failures}
+    print(f"{scenario}: ended balanced {out['balanced_fraction']:.0%} of {len(seeds)}, "
+          f"{out['seconds_to_balance']}", flush=True)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=100)
+    parser.add_argument("--first-seed", type=int, default=9000)
+    parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    args = parser.parse_args()
+    if args.runs < 1 or args.first_seed < 1:
+        parser.error("--runs and --first-seed must be positive (seed 0 lies along +x)")
+    model = load_model("skeleton")
+    supervisor = Supervisor(model, [make_controller(model, n)
+                                    for n in controller_names("skeleton")])
+    supervisor.reset(*start_state(model, SCENARIOS[0], args.first_seed))
+    began = time.perf_counter()
+    supervisor.warm_up()
+    compile_s = time.perf_counter() - began
+    seeds = list(range(args.first_seed, args.first_seed + args.runs))
+    results = {"model": "skeleton", "seconds": SECONDS, "hold_s": HOLD,
+               "compile_s": round(compile_s, 2),
+               **{scenario: bench(supervisor, model, scenario, seeds) for scenario in SCENARIOS}}
+    envelope.write(args.out, "skeleton_getup", results)
+
+
+if __name__ == "__main__":
+    main()
