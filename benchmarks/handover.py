@@ -54,6 +54,7 @@ def main() -> None:
     args = parser.parse_args()
     report = json.loads((args.learned / "report.json").read_text())
     results = {"learn": {"settings": report["settings"], "wall_s": report["wall_s"],
+                         "total_s": report.get("total_s", report["wall_s"]),
                          "controllers": report["controllers"]}}
     folder = args.learned / "preconditions"
     jobs = [(chain, folder, args.runs, args.first_seed, chain, args.mujoco_check,

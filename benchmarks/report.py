@@ -334,6 +334,12 @@ SVM_HEAD = ["| n | kernel | JAX fit s | SVC fit s | JAX / SVC | accuracy JAX / S
             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
 
 
+def _learn_seconds(env: dict) -> float:
+    """The whole learn's work: a resumed learn's own wall time covers only its last run."""
+    learn = env["results"]["learn"]
+    return learn.get("total_s", learn["wall_s"])
+
+
 def readme_block() -> str:
     sup, sup_env = supervisor_rows("supervisor_2000")
     samp, samp_env = sampler_rows()
@@ -348,7 +354,7 @@ def readme_block() -> str:
     learned = []
     if hand:
         learned = ["Learned pre-conditions (`mjx-compose learn --model planar`, "
-                   f"{hand_env['results']['learn']['wall_s'] / 60:.0f} minutes on "
+                   f"{_learn_seconds(hand_env) / 60:.0f} minutes on "
                    f"{hand_env['machine']['cores']} cores) on "
                    + _handover_caption(hand_env, "manual")[0].lower()
                    + _handover_caption(hand_env, "manual")[1:], "", *HANDOVER_HEAD, *hand, ""]
@@ -452,7 +458,8 @@ def results_page() -> str:
                 f"`{env.get('command', 'python benchmarks/handover.py')}` ({_machine(env)})", "",
                 "What `learn` wrote (held-out: a quarter of its own samples):", "",
                 *LEARN_HEAD, *learn_rows(env), "",
-                f"`learn` took {env['results']['learn']['wall_s'] / 60:.1f} minutes in all.", ""]
+                f"`learn` took {_learn_seconds(env) / 60:.1f} minutes in all (harvest, sampling "
+                "and training, summed over the runs that did the work).", ""]
         for chain in ("manual", "learned-only", "stunt:manual", "stunt:learned-only"):
             rows, _ = handover_rows(chain)
             if rows:
