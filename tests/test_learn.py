@@ -187,6 +187,42 @@ def test_inside_its_data_the_learned_margin_decides(planar):
     assert supervisor.margins[1] == pytest.approx(-2.0, abs=0.05)
 
 
+@pytest.mark.slow
+def test_a_hold_the_next_controller_refuses_is_captured_for_it_and_it_rises_from_there(planar):
+    # kneel-to-crouch reaches its squat and holds it (it sustains) while crouch-to-stand's
+    # learned pre-condition says no everywhere: the hold's states are what it missed.
+    from mjx_compose.app.harvest import HOLD_LIMIT, HandoverCapture
+    from mjx_compose.sampler import SUCCESS
+
+    names = ["default", "kneel-to-crouch", "crouch-to-stand"]
+    never = dataclasses.replace(_constant_precondition(
+        planar, np.zeros(len(feature_names(planar))), 1e6), controller="crouch-to-stand",
+        intercept=-3.0)
+    controllers = [make_controller("planar", n) for n in names]
+    supervisor = Supervisor(planar, controllers, {"crouch-to-stand": never},
+                            SupervisorConfig(outside_data="manual"))
+    kneel = controllers[1]
+    supervisor.reset(*kneel.nominal_state(planar))
+    capture = HandoverCapture(names, planar.dt, (0.0,), hold_for=names[1:])
+    capture.begin(supervisor)
+    for _ in range(int(round(3.0 / planar.dt))):
+        supervisor.step()
+        capture(supervisor)
+    assert supervisor.names[supervisor.active] == "kneel-to-crouch"
+    rows = capture.take()
+    held = rows["crouch-to-stand"]
+    assert 5 <= len(held) <= HOLD_LIMIT and capture.holds["crouch-to-stand"] == len(held)
+    assert all(np.isnan(offset) for _, _, offset, _ in held)
+    assert [offset for _, _, offset, _ in rows["kneel-to-crouch"]] == [0.0]  # its hand-over
+    rise = make_controller("planar", "crouch-to-stand")
+    starts = StartSet(np.array([q for q, *_ in held], np.float32),
+                      np.array([v for _, v, *_ in held], np.float32), "planar", {})
+    assert np.all(evaluate_job.manual_margins(planar, rise, starts) > 0)
+    qpos, qvel, _, _ = held[-1]
+    assert evaluate_job.label_on_mujoco(planar, rise, qpos, qvel,
+                                        evaluate_job.labelling_config()) == SUCCESS
+
+
 def test_learn_and_evaluate_refuse_bad_input_before_any_work(tmp_path, capsys, planar):
     out = tmp_path / "learned"
     _constant_precondition(planar, np.zeros(len(feature_names(planar))), 1.0).save(

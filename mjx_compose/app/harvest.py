@@ -9,6 +9,14 @@ ends once balanced. The stunt (sit, rise, walk, plunge down stairs, get up; a la
 drawn from its seed) hands the figure to the voluntary controllers as well, and to the
 automatic ones where they follow them. States captured among props are moved into their
 controller's own scene (`mjx_compose.reframe`); those with no place there are dropped.
+
+Holds (`learn`'s harvest): while a sustaining controller keeps the figure after its
+post-conditions hold (sit-to-crouch's squat, prone-to-kneel's kneel), waiting for the
+next controller to bid, the supervisor could hand over at any moment: every `HOLD_EVERY`
+s of such a hold (up to `HOLD_LIMIT` states) the state is also captured for each
+automatic controller whose manual pre-conditions hold there. Under manual pre-conditions
+a hold lasts a step; under learned ones it lasts as long as the next controller's learned
+pre-condition says no, so these are the states a learned pre-condition misses.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from controllers.registry import automatic_names
 from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START
 from mjx_compose.errors import UserError
 from mjx_compose.model import load_model, with_scene
@@ -30,6 +39,9 @@ HARVESTED_SCENARIOS = ("push-recovery", "stunt")
 EVALUATION_OFFSETS = (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2)
 # For training starts: every 10 ms within 200 ms of a hand-over.
 TRAINING_OFFSETS = tuple(np.round(np.arange(-0.2, 0.2001, 0.01), 3))
+HOLD_EVERY = 0.05  # s
+HOLD_LIMIT = 20  # states per hold (its first second)
+HOLD_OFFSET = float("nan")  # the offset recorded for a state captured in a hold
 RUN_SECONDS = 10.0  # a push-recovery run ends when balanced (`HOLD_SECONDS`) or after this
 HOLD_SECONDS = 0.5
 
@@ -42,23 +54,30 @@ class Harvest(NamedTuple):
     runs: int
     balanced: int  # runs that ended upright and balanced (the stunt: completed)
     dropped: dict = {}  # controller -> captured states with no place in its own scene
+    holds: dict = {}  # controller -> states captured in holds (`HOLD_OFFSET`)
 
 
 class HandoverCapture:
     """A supervisor's `on_step` hook that captures, at every hand-over to a controller
-    of `names`, the state the bid saw and the states `offsets` s before and after it.
+    of `names`, the state the bid saw and the states `offsets` s before and after it;
+    with `hold_for`, also the states of holds for those controllers (module docstring).
     `begin(supervisor)` after each reset."""
 
-    def __init__(self, names: Sequence[str], dt: float, offsets: Sequence[float]):
+    def __init__(self, names: Sequence[str], dt: float, offsets: Sequence[float],
+                 hold_for: Sequence[str] = ()):
         self.dt, self.names = dt, list(names)
         self.shifts = np.round(np.asarray(offsets) / dt).astype(int)
         self.rows = {n: [] for n in self.names if n != "default"}
         self.handovers = dict.fromkeys(self.rows, 0)
+        self.hold_for = [self.names.index(n) for n in hold_for]
+        self.hold_every = max(int(round(HOLD_EVERY / dt)), 1)
+        self.holds = dict.fromkeys(self.rows, 0)  # states captured in holds
         self.seed = 0
         self.recent = collections.deque(maxlen=int(max(0, -self.shifts.min())) + 1)
 
     def begin(self, supervisor: Supervisor, seed: int = 0) -> None:
         self.seed, self.step, self.due, self.active = seed, 0, [], supervisor.active
+        self.held = 0  # steps of the current activation with its post-conditions holding
         self.recent.clear()
         self.recent.append(self._state(supervisor))
 
@@ -78,12 +97,25 @@ class HandoverCapture:
                                             self.seed))
                 elif shift > 0:
                     self.due.append((self.step - 1 + shift, name, shift * self.dt))
+        if active != self.active:
+            self.held = 0
         self.active = active
         state = self._state(supervisor)
         for item in [d for d in self.due if d[0] == self.step]:
             self.rows[item[1]].append((*state, item[2], self.seed))
             self.due.remove(item)
+        if self.hold_for and supervisor.post_holds and self.names[active] != "default":
+            self._capture_hold(supervisor, state)
         self.recent.append(state)
+
+    def _capture_hold(self, supervisor: Supervisor, state) -> None:
+        self.held += 1
+        if self.held % self.hold_every or self.held // self.hold_every > HOLD_LIMIT:
+            return
+        for i in self.hold_for:
+            if i != self.active and supervisor.manual_margins[i] > 0:
+                self.rows[self.names[i]].append((*state, HOLD_OFFSET, self.seed))
+                self.holds[self.names[i]] += 1
 
     @staticmethod
     def _state(supervisor: Supervisor):
@@ -98,19 +130,21 @@ class HandoverCapture:
 def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = None,
             outside_data: str = "manual", offsets: Sequence[float] = EVALUATION_OFFSETS,
             progress: bool = False, label: str = "harvesting",
-            scenario: str = "push-recovery") -> Harvest:
+            scenario: str = "push-recovery", holds: bool = False) -> Harvest:
     """Runs `scenario` under a supervisor (manual pre-conditions, or `preconditions`
-    answering as `outside_data` says) for each seed and collects the hand-over states."""
+    answering as `outside_data` says) for each seed and collects the hand-over states
+    (and with `holds`, the states of holds: module docstring)."""
     if scenario not in HARVESTED_SCENARIOS:
         raise UserError(f"cannot harvest scenario {scenario!r}; known: "
                         f"{', '.join(HARVESTED_SCENARIOS)}")
     run = _push_recovery_runs if scenario == "push-recovery" else _scenario_runs
     bar = _bar(progress, len(seeds), label)
-    collected, handovers, balanced, dropped = run(model_name, seeds, preconditions,
-                                                  outside_data, offsets, bar, scenario)
+    hold_for = automatic_names(model_name) if holds else ()
+    collected, capture, balanced, dropped = run(model_name, seeds, preconditions,
+                                                outside_data, offsets, bar, scenario, hold_for)
     if bar is not None:
         bar.close()
-    return _assemble(model_name, collected, handovers, len(seeds), balanced, dropped, {
+    return _assemble(model_name, collected, capture, len(seeds), balanced, dropped, {
         "kind": "harvest", "scenario": scenario, "seeds": [int(seeds[0]), int(seeds[-1])],
         "runs": len(seeds), "offsets_s": list(map(float, offsets)),
         "preconditions": "manual" if not preconditions else "learned",
@@ -118,7 +152,7 @@ def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = 
 
 
 def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
-                        scenario):
+                        scenario, hold_for):
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.scenarios import pelvis_push, random_push, start_state
@@ -130,7 +164,7 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
     qpos0, qvel0 = start_state(model, scenario)
     supervisor.reset(qpos0, qvel0)
     supervisor.warm_up()
-    capture = HandoverCapture(names, model.dt, offsets)
+    capture = HandoverCapture(names, model.dt, offsets, hold_for)
     collected = {n: [] for n in capture.rows}
     balanced = 0
     for seed in seeds:
@@ -142,7 +176,7 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
         for name, rows in capture.take().items():
             collected[name] += rows
         _tick(bar, balanced)
-    return collected, capture.handovers, balanced, {}
+    return collected, capture, balanced, {}
 
 
 def _one_run(supervisor, push, capture: HandoverCapture) -> bool:
@@ -163,7 +197,8 @@ def _one_run(supervisor, push, capture: HandoverCapture) -> bool:
     return False
 
 
-def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar, scenario):
+def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar, scenario,
+                   hold_for):
     """Whole scenario runs (`run_scenario`), each state moved into its controller's own
     scene."""
     from controllers import make_controller
@@ -174,7 +209,7 @@ def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
     base = load_model(model_name)
     names = controller_names(model_name)
     targets = {n: own_scene_model(model_name, make_controller(model_name, n)) for n in names}
-    capture = HandoverCapture(names, base.dt, offsets)
+    capture = HandoverCapture(names, base.dt, offsets, hold_for)
     collected = {n: [] for n in capture.rows}
     dropped = dict.fromkeys(capture.rows, 0)
     balanced = 0
@@ -191,7 +226,7 @@ def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
                     collected[name].append((*moved, offset, run_seed))
         balanced += bool(result.get("stunt_completed", result["ended_balanced"]))
         _tick(bar, balanced)
-    return collected, capture.handovers, balanced, dropped
+    return collected, capture, balanced, dropped
 
 
 def own_scene_model(model_name: str, controller):
@@ -212,7 +247,7 @@ def _tick(bar, balanced: int) -> None:
         bar.set_postfix(balanced=f"{balanced}/{bar.n}")
 
 
-def _assemble(model_name, collected, handovers, runs, balanced, dropped, source) -> Harvest:
+def _assemble(model_name, collected, capture, runs, balanced, dropped, source) -> Harvest:
     starts, offsets, seeds = {}, {}, {}
     for name, rows in collected.items():
         if not rows:
@@ -222,7 +257,8 @@ def _assemble(model_name, collected, handovers, runs, balanced, dropped, source)
                                 model_name, {**source, "controller": name})
         offsets[name] = np.round(np.asarray(offset, np.float64), 4)
         seeds[name] = np.asarray(seed, np.int64)
-    return Harvest(starts, offsets, seeds, handovers, runs, balanced, dropped)
+    holds = {n: c for n, c in capture.holds.items() if c}
+    return Harvest(starts, offsets, seeds, capture.handovers, runs, balanced, dropped, holds)
 
 
 def require_handovers(result: Harvest, names: Sequence[str]) -> None:

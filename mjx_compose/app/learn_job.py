@@ -5,7 +5,8 @@ over").
 Each round harvests hand-over states from push-recovery runs and, on a model with the
 voluntary repertoire, from stunt runs (sit, rise, walk, plunge down stairs, get up; round
 1 under manual pre-conditions, later rounds under the previous round's learned
-pre-conditions alone), samples each controller from them (plus its nominal state, where it
+pre-conditions alone; with the states of holds, where a sustaining controller waited for
+the next to bid: `harvest`), samples each controller from them (plus its nominal state, where it
 has one) with a short perturbation, among its own props (`Controller.nominal_scene`), and
 trains the JAX SVM on every round's samples so far. The folder:
 
@@ -358,13 +359,17 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
                 else "learned pre-conditions, manual outside their data",
                 "no": "learned pre-conditions only"}[outside] + ")")
         result = harvest(settings.model, seeds, learned, outside, TRAINING_OFFSETS,
-                         progress=progress, label=f"round {r}: {scenario}", scenario=scenario)
+                         progress=progress, label=f"round {r}: {scenario}", scenario=scenario,
+                         holds=True)
         say(f"  {result.balanced}/{result.runs} runs " + ("completed the stunt" if scenario ==
             "stunt" else "ended balanced") + "; hand-overs: "
-            + ", ".join(f"{n} {c}" for n, c in result.handovers.items() if c))
+            + ", ".join(f"{n} {c}" for n, c in result.handovers.items() if c)
+            + ("; held states: " + ", ".join(f"{n} {c}" for n, c in result.holds.items())
+               if result.holds else ""))
         parts.append(result)
         runs[scenario] = {"runs": result.runs, "balanced": result.balanced,
-                          "handovers": result.handovers, "dropped": result.dropped}
+                          "handovers": result.handovers, "dropped": result.dropped,
+                          "held_states": result.holds}
     starts = {}
     for result in parts:
         for name, part in result.starts.items():

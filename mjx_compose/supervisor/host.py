@@ -218,6 +218,7 @@ class Supervisor:
         self.force = np.zeros(3)
         self.diverged = False
         self.manual_margins = np.zeros(len(self.names), np.float32)  # the last step's
+        self.post_holds = False  # the last step's: the active controller's post-conditions
         self._update_scores(0.0)
         self.record = Record(self.names, self.priorities, self.layout,
                              learned_bid=self._learned_bid,
@@ -380,6 +381,7 @@ class Supervisor:
         self._springs[:] = out[self._springs_at]
         self._pelvis_force[:] = self.force  # the only force applied
         self.manual_margins = out[self._margins_at]
+        self.post_holds = bool(out[self._done_at] > 0.5)
         self.record.append(out, decision, bid, self.active, out[self._time_at], handover)
         mujoco.mj_step(self._mj, self.data)
         # NaN fails every comparison, so these also catch NaN and inf.
