@@ -203,7 +203,7 @@ def test_a_hold_the_next_controller_refuses_is_captured_for_it_and_it_rises_from
                             SupervisorConfig(outside_data="manual"))
     kneel = controllers[1]
     supervisor.reset(*kneel.nominal_state(planar))
-    capture = HandoverCapture(names, planar.dt, (0.0,), hold_for=names[1:])
+    capture = HandoverCapture(names, planar.dt, (0.0,), hold_for=names)  # default: never
     capture.begin(supervisor)
     for _ in range(int(round(3.0 / planar.dt))):
         supervisor.step()

@@ -69,7 +69,7 @@ class HandoverCapture:
         self.shifts = np.round(np.asarray(offsets) / dt).astype(int)
         self.rows = {n: [] for n in self.names if n != "default"}
         self.handovers = dict.fromkeys(self.rows, 0)
-        self.hold_for = [self.names.index(n) for n in hold_for]
+        self.hold_for = [self.names.index(n) for n in hold_for if n in self.rows]
         self.hold_every = max(int(round(HOLD_EVERY / dt)), 1)
         self.holds = dict.fromkeys(self.rows, 0)  # states captured in holds
         self.seed = 0
