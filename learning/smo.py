@@ -19,7 +19,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from learning.kernels import KernelParams, kernel_diagonal, kernel_matrix
+from learning.kernels import KernelParams, kernel_diagonal, kernel_matrix, tiled_kernel_apply
 
 TAU = 1e-12
 INNER_FRACTION = 0.1  # a block is solved until its violation falls to this fraction
@@ -199,13 +199,17 @@ def _solve_block(alpha, grad, y, c, k_ww, valid, tol, max_inner):
 
 
 def solve(params: KernelParams, x: jax.Array, y: jax.Array, c: jax.Array, tol: float,
-          max_iter: int, block: int = 256) -> SMOResult:
+          max_iter: int, block: int = 256, alpha0: jax.Array | None = None) -> SMOResult:
     """Blocked SMO; x (n, d) float32, y (n,) in {-1, +1}, c (n,) per-sample box bounds.
-    `max_iter` bounds the total number of pair updates, as in `solve_pairwise`."""
+    `max_iter` bounds the total number of pair updates, as in `solve_pairwise`.
+    `alpha0`: a feasible start (0 <= alpha0 <= c, y^T alpha0 = 0), else all zeros."""
     n = x.shape[0]
     block = max(2, min(block, n - n % 2))
-    init = SMOState(jnp.zeros(n, x.dtype), -jnp.ones(n, x.dtype), jnp.int32(0),
-                    jnp.asarray(jnp.inf, x.dtype))
+    if alpha0 is None:
+        alpha0, grad0 = jnp.zeros(n, x.dtype), -jnp.ones(n, x.dtype)
+    else:
+        grad0 = y * tiled_kernel_apply(params, x, x, y * alpha0) - 1.0
+    init = SMOState(alpha0, grad0, jnp.int32(0), jnp.asarray(jnp.inf, x.dtype))
 
     def gap_of(alpha, grad):
         up, low = _masks(alpha, y, c)

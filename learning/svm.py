@@ -6,7 +6,8 @@
     f = clf.decision_fn()          # pure JAX: f(state_features) -> margin, jax.grad-able
 
 Solvers: "exact" is SMO on the C-SVC dual (the problem libsvm solves, same stopping
-rule and bias); "nystrom" maps the data through `n_components` Nystrom features of
+rule and bias; on the linear kernel it starts from an interior point solution,
+`learning.linear_dual`); "nystrom" maps the data through `n_components` Nystrom features of
 the kernel and fits a linear SVM on them (squared hinge, L-BFGS via optax) for large
 data sets; "auto" picks exact up to `exact_max_samples` samples.
 """
@@ -26,6 +27,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from learning.kernels import (KERNELS, KernelParams, kernel_matrix, kernel_row, resolve_gamma,
                               tiled_kernel_apply)
+from learning.linear_dual import interior_point, snap
 from learning.smo import solve_jit
 
 SOLVERS = ("auto", "exact", "nystrom")
@@ -116,9 +118,13 @@ class KernelSVM(ClassifierMixin, BaseEstimator):
 
     def _fit_exact(self, x, y_signed, bounds):
         max_iter = int(self.max_iter) if self.max_iter and self.max_iter > 0 else 100 * len(x) + 10000
+        start = None
+        if self.kernel == "linear":  # SMO finishes from the interior point's answer
+            start = jnp.asarray(snap(interior_point(np.asarray(x, np.float64), y_signed, bounds),
+                                     y_signed, bounds), jnp.float32)
         result = solve_jit(self.kernel_params_, x, jnp.asarray(y_signed, jnp.float32),
                            jnp.asarray(bounds, jnp.float32), jnp.float32(self.tol),
-                           max_iter=max_iter)
+                           max_iter=max_iter, alpha0=start)
         alpha = np.asarray(result.alpha)
         support = np.flatnonzero(alpha > 0)
         self.support_ = support

@@ -66,6 +66,32 @@ def test_blocked_smo_reaches_the_pairwise_solution(block):
     assert float(blocked.rho) == pytest.approx(float(pair.rho), abs=0.02)
 
 
+def test_the_linear_kernel_starts_smo_at_svcs_optimum():
+    """The interior point method on the linear dual lands where SVC's SMO ends: a dual
+    objective no worse than SVC's, its support set up to a few borderline points, and
+    SMO, started there, has little or nothing left to do."""
+    from learning.linear_dual import interior_point, snap
+
+    x_train, _, y_train, _ = cancer()
+    y = np.where(y_train == 1, 1.0, -1.0)
+    c = np.where(y > 0, 1.0, 2.0)  # per-sample bounds, as class weights give
+    alpha = snap(interior_point(x_train, y, c), y, c)
+    ref = SVC(kernel="linear", C=1.0, class_weight={0: 2.0, 1: 1.0}).fit(x_train, y_train)
+    ref_alpha = np.zeros(len(y))
+    ref_alpha[ref.support_] = np.abs(ref.dual_coef_[0])
+
+    def dual(a):
+        w = (a * y) @ x_train
+        return 0.5 * w @ w - a.sum()
+
+    assert np.all((alpha >= 0) & (alpha <= c)) and abs(alpha @ y) < 1e-9
+    assert dual(alpha) <= dual(ref_alpha) + 1e-6 * abs(dual(ref_alpha))
+    assert len(set(np.flatnonzero(alpha > 0)) ^ set(ref.support_)) <= 3
+    ours = KernelSVM(kernel="linear", C=1.0, class_weight={0: 2.0, 1: 1.0}).fit(x_train, y_train)
+    assert ours.n_iter_ < 0.01 * len(y)
+    np.testing.assert_allclose(ours.intercept_, ref.intercept_, atol=0.05)
+
+
 def test_class_weights_shift_the_boundary_like_svc():
     x_train, x_test, y_train, _ = moons()
     weights = {0: 1.0, 1: 5.0}
