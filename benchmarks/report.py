@@ -282,7 +282,17 @@ def skeleton_getup_lines() -> list[str]:
     return [f"The skeleton's get-up (`mjx-compose run --model skeleton --scenario getup-prone`"
             f" or `getup-supine`; the seed turns the lying figure to face any way, seeds no "
             f"tuning looked at), ended upright and balanced within {r['seconds']:g} s: "
-            + "; ".join(parts) + ".", ""]
+            + "; ".join(parts) + "." + _skeleton_speed(r), ""]
+
+
+def _skeleton_speed(r: dict) -> str:
+    peer = r.get("physics_peer")
+    if peer is None:
+        return ""
+    return (f" The supervisor ran the skeleton at {peer['supervisor_real_time_factor']:g} "
+            f"times real time, {peer['supervisor_over_mujoco_c']:g} of MuJoCo C stepping the "
+            f"same controls alone ({peer['mujoco_c_real_time_factor']:g} times real time; "
+            f"the paper: 5-9 times slower than real time).")
 
 
 HANDOVER_HEAD = ["| controller | states (successes) | manual precision / recall "

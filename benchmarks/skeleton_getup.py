@@ -1,6 +1,8 @@
 """The skeleton's get-up scenarios over many seeds: lying face down or face up at rest,
 facing the way the seed draws (`scenarios.lying_heading`); how often it ends upright and
-balanced within 10 s, and how long it takes. Writes benchmarks/results/skeleton_getup.json.
+balanced within 10 s, and how long it takes; the supervisor's real-time factor, and the
+same work's physics alone in MuJoCo C (`mujoco.rollout`) as the peer. Writes
+benchmarks/results/skeleton_getup.json.
 
     python benchmarks/skeleton_getup.py [--runs 100] [--first-seed 9000]
 
@@ -23,6 +25,7 @@ from controllers.registry import controller_names
 from mjx_compose.app.scenarios import run_until_balanced, start_state
 from mjx_compose.model import load_model
 from mjx_compose.supervisor import Supervisor
+from supervisor import physics_peer
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "skeleton_getup.json"
 SECONDS, HOLD = 10.0, 0.5
@@ -69,7 +72,14 @@ def main() -> None:
     seeds = list(range(args.first_seed, args.first_seed + args.runs))
     results = {"model": "skeleton", "seconds": SECONDS, "hold_s": HOLD,
                "compile_s": round(compile_s, 2),
-               **{scenario: bench(supervisor, model, scenario, seeds) for scenario in SCENARIOS}}
+               **{scenario: bench(supervisor, model, scenario, seeds) for scenario in SCENARIOS},
+               # The first get-up from supine, its first 5 s (the roll, the push-up, the rise).
+               "physics_peer": physics_peer(supervisor, model, 5.0,
+                                            start_state(model, "getup-supine", args.first_seed))}
+    peer = results["physics_peer"]
+    print(f"MuJoCo C alone: real-time factor {peer['mujoco_c_real_time_factor']}; the "
+          f"supervisor {peer['supervisor_real_time_factor']} "
+          f"({peer['supervisor_over_mujoco_c']} of C)")
     envelope.write(args.out, "skeleton_getup", results)
 
 

@@ -99,16 +99,21 @@ def tick_and_bid_us(supervisor: Supervisor, repeats: int = 2000, rounds: int = 7
             "tick_us": round(float(np.median(ticks)), 1)}
 
 
-def physics_peer(supervisor: Supervisor, model, seconds: float = 5.0) -> dict:
-    """MuJoCo C alone on the same work: one large-band push-recovery run's applied controls
-    (PD torques, joint-limit springs, the push) replayed open loop through
-    `mujoco.rollout` (one thread), against the supervisor stepping that run."""
+def physics_peer(supervisor: Supervisor, model, seconds: float = 5.0, start=None) -> dict:
+    """MuJoCo C alone on the same work: one run's applied controls (PD torques, joint-limit
+    springs, the push) replayed open loop through `mujoco.rollout` (one thread), against
+    the supervisor stepping that run: from `start` (qpos, qvel) unpushed, else standing
+    with a large-band push."""
     import mujoco
     import mujoco.rollout
 
-    force, direction = random_push(model, 0, "large")
-    push = pelvis_push(model, force, direction)
-    supervisor.reset(*poses.standing_state(model))
+    if start is None:
+        force, direction = random_push(model, 0, "large")
+        push = pelvis_push(model, force, direction)
+        start = poses.standing_state(model)
+    else:
+        push = lambda time: np.zeros(3)  # noqa: E731
+    supervisor.reset(*start)
     mj, data = model.mj_model, supervisor.data
     spec = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
             | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
