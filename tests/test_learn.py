@@ -290,8 +290,12 @@ def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys)
 
     # A rerun finds every step done; other settings in the same folder are refused.
     stamp = (data / "shard-00000.npz").stat().st_mtime_ns
+    trained = out / "round-2" / "preconditions" / "balance" / "precondition.json"
+    trained_stamp = trained.stat().st_mtime_ns
     again = learn_job.run(_tiny_settings(), out, progress=False, say=quiet)
     assert (data / "shard-00000.npz").stat().st_mtime_ns == stamp
+    assert trained.stat().st_mtime_ns == trained_stamp  # nor trained again
+    assert again["controllers"][0]["train_s"] == row["train_s"]
     assert again["controllers"][0]["threshold"] == row["threshold"]
     with pytest.raises(UserError, match="different n"):
         learn_job.run(_tiny_settings(n=96), out, progress=False, say=quiet)

@@ -210,9 +210,11 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
         own = np.concatenate([_from_own_handover(path, own_groups[name][q - 1])
                               for q, path in data])
         data = [path for _, path in data]
-        result = train.train(data, folder / "preconditions" / name, kernel=settings.kernel,
-                             C=settings.C, target_precision=settings.target_precision,
-                             seed=settings.seed, threshold_on=own)
+        result = _trained(folder / "preconditions" / name, data)
+        if result is None:
+            result = train.train(data, folder / "preconditions" / name, kernel=settings.kernel,
+                                 C=settings.C, target_precision=settings.target_precision,
+                                 seed=settings.seed, threshold_on=own)
         row.update(samples=result["n_samples"], base_rate=result["base_rate"],
                    precision=result["validation"]["precision"],
                    recall=result["validation"]["recall"],
@@ -224,6 +226,25 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                    C=result["C"], gamma=float(result["gamma"]),
                    train_s=round(result["train_seconds"]
                                  + result.get("search", {}).get("seconds", 0.0), 1))
+
+
+def _trained(folder: pathlib.Path, data: list) -> dict | None:
+    """What `train.train` returned for `data` when it saved the pre-condition in `folder`
+    (a resumed `learn`: training is deterministic, so it is not redone), else None."""
+    from learning import precondition
+
+    if not (folder / "precondition.json").is_file():
+        return None
+    try:
+        pre = precondition.load(folder)
+    except UserError:
+        return None
+    metas = [json.loads((path / "meta.json").read_text()) for path in data]
+    labelled = sum(m["n_success"] + m["n_failure"] for m in metas)
+    info = pre.info
+    if info.get("dataset") != [str(path) for path in data] or info.get("n_samples") != labelled:
+        return None
+    return {**info, "n_support": int(len(pre.support_vectors))}
 
 
 WIDER = "-wider"  # the folder suffix of a round's samples under `wider_config`
