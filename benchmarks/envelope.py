@@ -44,6 +44,22 @@ def _version(package: str) -> str | None:
         return None
 
 
+def learn_summary(preconditions) -> dict | None:
+    """Which `learn` made a pre-condition folder (`DIR/preconditions` beside its
+    `DIR/report.json`): its rounds, harvest runs and work, or None."""
+    if preconditions is None:
+        return None
+    report = pathlib.Path(preconditions).parent / "report.json"
+    try:
+        r = json.loads(report.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    settings = r.get("settings", {})
+    return {"rounds": settings.get("rounds"), "runs": settings.get("runs"),
+            "stunt_runs": settings.get("stunt_runs"),
+            "total_s": r.get("total_s", r.get("wall_s"))}
+
+
 def envelope(benchmark: str, results: dict) -> dict:
     return {"format": FORMAT, "benchmark": benchmark,
             "command": " ".join(["python", *sys.argv]),

@@ -57,6 +57,8 @@ def supervisor_rows(name: str) -> tuple[list[str], dict | None]:
         learned = r[label]["learned"]
         named = f" ({len(learned)} learned)" if len(learned) > 3 else (
             f" ({', '.join(learned)})" if learned else "")
+        if learned and r.get("learn"):
+            named = named[:-1] + f"; {r['learn']['rounds']}-round learn)"
         rows.append(f"| {label}{named} "
                     f"| {seeds[0]}-{seeds[1]} | {counts} | {rtf} "
                     f"| {r[label]['supervisor_over_mujoco_c']:.3f} |")
@@ -130,8 +132,17 @@ def _stunt_learned_note(env: dict) -> list[str]:
                      "it plunged but did not end up balanced (the get-up after the roll)")
         counts[stage] += 1
     parts = [f"in {n} {text}" for text, n in counts.most_common()]
-    return [f"Learned-only: {len(failures)} of {learned['runs']} not completed: "
+    return [f"Learned-only{_learn_note(env)}: {len(failures)} of {learned['runs']} not "
+            "completed: "
             + "; ".join(parts) + " (the failures are listed in docs/results.md).", ""]
+
+
+def _learn_note(env: dict) -> str:
+    """' (a 3-round `learn`, 80 minutes)': which learn the learned rows came from."""
+    learn = env["results"].get("learn")
+    if not learn:
+        return ""
+    return f" (a {learn['rounds']}-round `learn`, {learn['total_s'] / 60:.0f} minutes)"
 
 
 def _stunt_caption(env: dict) -> str:

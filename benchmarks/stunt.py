@@ -90,6 +90,7 @@ def main() -> None:
             series["learned_only"] = _series(pool, seeds, args.preconditions, "learned-only")
     envelope.write(args.out, "stunt", {"seeds": [seeds[0], seeds[-1]], **series,
                                        "preconditions": args.preconditions,
+                                       "learn": envelope.learn_summary(args.preconditions),
                                        "picture": str(args.picture.relative_to(ROOT)),
                                        "wall_s": round(time.perf_counter() - start, 1)})
     for name, s in series.items():

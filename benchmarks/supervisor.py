@@ -154,7 +154,8 @@ def main() -> None:
         parser.error(f"unknown variants: {', '.join(sorted(unknown))}")
     model = load_model("planar")
     names = controller_names("planar")
-    results = {"model": "planar", "seconds": SECONDS, "push_seconds": PUSH_DURATION}
+    results = {"model": "planar", "seconds": SECONDS, "push_seconds": PUSH_DURATION,
+               "learn": envelope.learn_summary(args.preconditions)}
     variants = {"manual": ({}, "manual")}
     if args.preconditions:
         learned = load_preconditions(model, args.preconditions, names)
