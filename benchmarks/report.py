@@ -116,6 +116,8 @@ STUNT_STAGES = (
     ("sit-to-crouch > crouch-to-stand", "no learned pre-condition took the squat "
                                         "sit-to-crouch held (it gave up, and the figure sat "
                                         "or fell back)"),
+    ("sit-to-crouch > crouch-to-stand > balance", "crouch-to-stand failed on the way up "
+                                                  "(the figure fell and did not get up)"),
     ("walk", "walk's learned pre-condition refused the standing figure"),
     ("plunge-and-roll", "plunge-and-roll's learned pre-condition refused the figure on the "
                         "landing"),
@@ -374,7 +376,9 @@ def readme_block() -> str:
               f"![the stunt]({stunt_env['results']['picture']})", ""] if stunt_table else [])
     learned = []
     if hand:
-        learned = ["Learned pre-conditions (`mjx-compose learn --model planar`, "
+        rounds = hand_env["results"]["learn"].get("settings", {}).get("rounds")
+        learned = ["Learned pre-conditions (`mjx-compose learn --model planar`"
+                   + (f" with {rounds} rounds" if rounds else "") + ", "
                    f"{_learn_seconds(hand_env) / 60:.0f} minutes on "
                    f"{hand_env['machine']['cores']} cores) on "
                    + _handover_caption(hand_env, "manual")[0].lower()

@@ -57,7 +57,7 @@ def default_sampler_config() -> SamplerConfig:
 class LearnSettings:
     model: str
     controllers: tuple
-    rounds: int = 2
+    rounds: int = 3  # the third harvests the holds the second's learned ones leave
     runs: int = 100  # push-recovery runs harvested per round
     stunt_runs: int = 40  # stunt runs harvested per round (a model with the stunt's controllers)
     first_seed: int = 0  # round R harvests seeds first_seed + (R-1)*runs ...
