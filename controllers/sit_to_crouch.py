@@ -144,6 +144,11 @@ class SitToCrouch(PoseController):
 
         return chair_scene()
 
+    def sample_scenes(self):
+        from controllers.stand_to_sit import chair_scenes
+
+        return chair_scenes()
+
 
 def _others(sensors):
     """Knees, head or torso down (the hands may push on the seat)."""

@@ -31,10 +31,14 @@ from controllers.fsm import PoseController, PoseFSM
 from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, soft_min,
                                  standing_margin, upright_margin)
 from mjx_compose import fused
-from mjx_compose.scene import Scene, chair
+from mjx_compose.scene import SEAT_HEIGHT, Scene, chair
 from mjx_compose.sensors import PROFILE_OFFSETS
 
 SEAT_GAP = 0.2  # m: the seat's front edge this far behind the ankles in the nominal state
+# Seat heights (m) the chair controllers are sampled on: the stunt's range (0.40-0.43) by
+# the centimetre, the nominal 0.42 first. Rising from a seat 1.5 cm lower than the chair
+# it is sampled on (the feet lifted off the floor) fails where it succeeds in place.
+SAMPLED_SEATS = (SEAT_HEIGHT, 0.40, 0.41, 0.43)
 
 
 def chair_scene(ankle_x: float = 0.0, seat_height: float | None = None) -> Scene:
@@ -42,6 +46,11 @@ def chair_scene(ankle_x: float = 0.0, seat_height: float | None = None) -> Scene
     if seat_height is None:
         return Scene(chair(ankle_x - SEAT_GAP))
     return Scene(chair(ankle_x - SEAT_GAP, seat_height))
+
+
+def chair_scenes() -> tuple[Scene, ...]:
+    """`chair_scene()` with each of the `SAMPLED_SEATS` heights."""
+    return tuple(chair_scene(seat_height=h) for h in SAMPLED_SEATS)
 
 
 @dataclass(frozen=True)
@@ -156,3 +165,6 @@ class StandToSit(PoseController):
 
     def nominal_scene(self):
         return chair_scene()
+
+    def sample_scenes(self):
+        return chair_scenes()

@@ -85,5 +85,13 @@ class Controller:
         chair), or None: the flat floor."""
         return None
 
+    def sample_scenes(self) -> tuple:
+        """The scenes its pre-condition is sampled among, its nominal scene first: by
+        default that one alone. A controller whose outcome turns on a prop's size lists
+        several (chairs of several seat heights), and `learn` samples each state it
+        harvests in the one that fits the props it was captured among best
+        (`mjx_compose.reframe.nearest_scene`)."""
+        return (self.nominal_scene(),)
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.model.name!r})"

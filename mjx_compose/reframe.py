@@ -52,6 +52,32 @@ def anchor_shift(source: Model, target: Model) -> float:
     return 0.0
 
 
+def nearest_scene(source: Model, targets) -> int:
+    """Which of `targets` (models of the same figure among other props) has the props
+    most like `source`'s: the least summed difference, over the props both name, of
+    their height above the ground under them and their width; the first on a tie (a
+    source without those props: the first)."""
+    def misfit(target: Model) -> float:
+        if target.scene is None or source.scene is None:
+            return 0.0
+        mine = {b.name: b for b in source.scene.boxes}
+        return sum(abs(_rise(source.scene, mine[b.name]) - _rise(target.scene, b))
+                   + abs((mine[b.name].x1 - mine[b.name].x0) - (b.x1 - b.x0))
+                   for b in target.scene.boxes if b.name in mine)
+
+    costs = [misfit(t) for t in targets]
+    return int(np.argmin(np.round(costs, 6)))
+
+
+def _rise(scene, box) -> float:
+    """How high `box`'s top is above what it stands on (another prop under its middle,
+    or the floor)."""
+    middle = 0.5 * (box.x0 + box.x1)
+    under = [b.z1 for b in scene.boxes if b is not box and b.x0 <= middle <= b.x1
+             and b.z1 <= box.z0 + 1e-6]
+    return box.z1 - max(under, default=0.0)
+
+
 def reframe(source: Model, target: Model, qpos, qvel):
     """(qpos, qvel) of a state captured on `source` moved onto `target` (the same figure,
     other props), or None where it has no place there (module docstring)."""

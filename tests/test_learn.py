@@ -332,3 +332,81 @@ def test_boundary_focused_samples_land_nearer_the_boundary_than_uniform_ones(pla
     chosen = np.abs(decision(focused.x[64:128]))
     others = np.abs(decision(uniform.x[64:192]))
     assert np.median(chosen) < 0.5 * np.median(others)
+
+
+@pytest.mark.slow
+def test_a_command_the_learned_precondition_keeps_waiting_is_captured_for_its_controller(
+        planar):
+    # The figure sits down on command and, seated, is asked for sit-to-crouch, whose
+    # learned pre-condition says no everywhere: the states the command waited in (while
+    # stand-to-sit kept the figure seated) are what it missed.
+    from controllers.stand_to_sit import chair_scene
+    from mjx_compose.app.harvest import HOLD_LIMIT, HandoverCapture
+    from mjx_compose.model import with_scene
+    from mjx_compose.supervisor.commands import UserCommand
+
+    names = ["default", "stand-to-sit", "sit-to-crouch"]
+    scene = with_scene("planar", chair_scene())
+    never = dataclasses.replace(_constant_precondition(
+        planar, np.zeros(len(feature_names(planar))), 1e6), controller="sit-to-crouch",
+        intercept=-3.0)
+    controllers = [make_controller("planar", n) for n in names]
+    supervisor = Supervisor(scene, controllers, {"sit-to-crouch": never},
+                            SupervisorConfig(outside_data="manual"))
+    rise = controllers[2]
+    supervisor.reset(*controllers[1].nominal_state(planar),
+                     [UserCommand(0.1, "stand-to-sit"), UserCommand(3.0, "sit-to-crouch")])
+    capture = HandoverCapture(names, planar.dt, (0.0,), waits=True)
+    capture.begin(supervisor)
+    for _ in range(int(round(4.5 / planar.dt))):
+        supervisor.step()
+        capture(supervisor)
+    assert supervisor.names[supervisor.active] == "stand-to-sit"  # still waiting
+    waited = capture.take()["sit-to-crouch"]
+    assert 5 <= len(waited) <= HOLD_LIMIT and capture.waits["sit-to-crouch"] == len(waited)
+    assert all(np.isnan(offset) for _, _, offset, _ in waited)
+    starts = StartSet(np.array([q for q, *_ in waited], np.float32),
+                      np.array([v for _, v, *_ in waited], np.float32), "planar", {})
+    assert np.all(evaluate_job.manual_margins(scene, rise, starts) > 0)
+    qpos, qvel, _, _ = waited[-1]
+    assert evaluate_job.label_on_mujoco(scene, rise, qpos, qvel,
+                                        evaluate_job.labelling_config()) == SUCCESS
+
+
+@pytest.mark.slow
+def test_sit_to_crouch_on_a_low_stunt_seat_is_labelled_on_the_low_chair_where_it_rises():
+    # Stunt seeds 16 (a seat 0.4035 m high) and 7 (0.4293 m): each hand-over to
+    # sit-to-crouch goes to the sampled chair of the nearest height, where it rises as it
+    # did in the stunt. On the nominal 0.42 m chair the low seat's state, lifted 1.5 cm
+    # so that its feet leave the floor, fails: a label the learned pre-condition must not see.
+    from controllers.stand_to_sit import SAMPLED_SEATS
+    from mjx_compose.app.harvest import sample_scene_models
+
+    found = harvest("planar", [16, 7], scenario="stunt", offsets=(0.0,))
+    rise = make_controller("planar", "sit-to-crouch")
+    models = sample_scene_models("planar", rise)
+    starts, scenes = found.starts["sit-to-crouch"], found.scenes["sit-to-crouch"]
+    seats = {int(s): SAMPLED_SEATS[k] for s, k in zip(found.seeds["sit-to-crouch"], scenes)}
+    assert seats == {16: 0.40, 7: 0.43}
+    config = evaluate_job.labelling_config()
+    for i in range(starts.count):
+        assert evaluate_job.label_on_mujoco(models[scenes[i]], rise, starts.qpos[i],
+                                            starts.qvel[i], config) == SUCCESS
+    low = int(np.flatnonzero(found.seeds["sit-to-crouch"] == 16)[0])
+    assert evaluate_job.label_on_mujoco(models[0], rise, starts.qpos[low], starts.qvel[low],
+                                        config) == FAILURE
+
+
+def test_learn_splits_a_chair_controllers_samples_over_the_chairs_its_states_sat_on(planar):
+    rise = make_controller("planar", "sit-to-crouch")
+    state = rise.nominal_state(planar)
+    states = lambda k: StartSet(np.repeat(np.float32(state[0])[None], k, 0),  # noqa: E731
+                                np.repeat(np.float32(state[1])[None], k, 0), "planar", {})
+    harvested = {"sit-to-crouch@1": states(30), "sit-to-crouch@3": states(10),
+                 "stand-to-sit@1": states(5), "balance": states(7)}
+    plans = learn_job._scene_plans(planar, rise, harvested, 0, 2048)
+    assert [scene for scene, *_ in plans] == [0, 1, 3]  # the nominal chair has its state
+    samples = {scene: n for scene, _, _, n in plans}
+    assert sum(samples.values()) == 2048 and samples[1] == 3 * samples[3]
+    first, second = plans[0][1].source["states"], plans[1][1].source["states"]
+    assert first == {"nominal": 1} and second == {"own": 30, "others": 5}

@@ -44,3 +44,17 @@ def test_a_standing_figure_in_front_of_a_chair_moves_to_the_floor_unchanged():
     qpos, qvel = poses.standing_state(planar)
     moved, _ = reframe(with_scene("planar", chair_scene()), planar, qpos, qvel)
     np.testing.assert_array_equal(moved, qpos)
+
+
+def test_a_state_captured_on_a_stunt_chair_goes_to_the_sampled_chair_of_nearest_height():
+    from controllers.stand_to_sit import SAMPLED_SEATS, chair_scenes
+    from mjx_compose.app.scenarios import scenario_layout, scenario_scene
+    from mjx_compose.reframe import nearest_scene
+
+    targets = [with_scene("planar", scene) for scene in chair_scenes()]
+    for seat, nearest in ((0.403, 0.40), (0.4293, 0.43), (0.418, 0.42), (0.412, 0.41)):
+        # The stunt's chair stands on the stairs' landing, its seat `seat` m above it.
+        layout = scenario_scene(scenario_layout("stunt", 0, seat_height=seat))
+        k = nearest_scene(with_scene("planar", layout), targets)
+        assert SAMPLED_SEATS[k] == nearest, seat
+    assert nearest_scene(load_model("planar"), targets) == 0  # no chair: the nominal one

@@ -4,7 +4,8 @@ supervisor really hands over in.
 Push-recovery or stunt runs (seeds the caller keeps apart from harvesting and training)
 are run under a supervisor; at every hand-over to a controller, and 50/100/200 ms before
 and after it, the state is captured (`harvest.EVALUATION_OFFSETS`). Each state is labelled
-by running that controller alone from it, among its own props, with exactly the sampler's
+by running that controller alone from it, among its own props (the sample scene that
+fits the run's props best), with exactly the sampler's
 rule (post-conditions held `settle_seconds`: success; expected performance failed, or
 `time_limit`: failure), in batches on MJX; a subset is labelled again on MuJoCo C and the
 agreement reported. Then the manual pre-condition (`pre > 0`) and the learned one (inside
@@ -118,7 +119,7 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.harvest import (EVALUATION_OFFSETS, HARVESTED_SCENARIOS, harvest,
-                                         own_scene_model, require_handovers)
+                                         require_handovers, sample_scene_models)
     from mjx_compose.app.scenarios import load_preconditions
 
     if chain not in CHAINS:
@@ -143,11 +144,12 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
     rows = []
     for name in sorted(result.starts):
         controller, starts = make_controller(model_name, name), result.starts[name]
-        model = own_scene_model(model_name, controller)
-        x, outcome = label_on_mjx(model, controller, starts, config)
+        models = sample_scene_models(model_name, controller)
+        scenes = result.scenes.get(name, np.zeros(starts.count, np.int64))
+        x, outcome, manual = _labelled(models, controller, starts, scenes, config)
         kept = outcome != DIVERGED
         success = outcome[kept] == SUCCESS
-        manual = manual_margins(model, controller, starts)[kept]
+        manual = manual[kept]
         row = {"controller": name, "handovers": result.handovers[name],
                "states": int(kept.sum()), "successes": int(success.sum()),
                "diverged": int((~kept).sum()), "manual": scores(manual > 0, success),
@@ -161,8 +163,8 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
             # Outside its data a learned pre-condition says no: rank those states lowest.
             row["learned_auc"] = auc(np.where(inside, margin, margin.min() - 1.0), success)
             row["inside_share"] = round(float(inside.mean()), 4)
-        row["mujoco_agreement"] = _agreement(model, controller, starts, outcome, mujoco_check,
-                                             config)
+        row["mujoco_agreement"] = _agreement(models, scenes, controller, starts, outcome,
+                                             mujoco_check, config)
         rows.append(row)
     return {"model": model_name, "scenario": scenario, "preconditions": str(preconditions),
             "chain": chain,
@@ -176,13 +178,27 @@ def model_domain_limit() -> float:
     return default_config().domain_limit
 
 
-def _agreement(model, controller, starts: StartSet, outcome, count: int, config) -> dict | None:
+def _labelled(models, controller, starts: StartSet, scenes, config):
+    """(features, outcome, manual margin) of each state, labelled in its sample scene
+    (`scenes[i]` indexes `models`)."""
+    parts = []
+    for k in np.unique(scenes):
+        rows = np.flatnonzero(scenes == k)
+        part = starts._replace(qpos=starts.qpos[rows], qvel=starts.qvel[rows])
+        parts.append((rows, *label_on_mjx(models[k], controller, part, config),
+                      manual_margins(models[k], controller, part)))
+    order = np.argsort(np.concatenate([rows for rows, *_ in parts]), kind="stable")
+    return tuple(np.concatenate([p[i] for p in parts])[order] for i in (1, 2, 3))
+
+
+def _agreement(models, scenes, controller, starts: StartSet, outcome, count: int, config
+               ) -> dict | None:
     """Labels of the first `count` states (spread over the set) again on MuJoCo C."""
     if count <= 0:
         return None
     picked = np.unique(np.linspace(0, starts.count - 1, min(count, starts.count)).astype(int))
-    again = np.array([label_on_mujoco(model, controller, starts.qpos[i], starts.qvel[i], config)
-                      for i in picked])
+    again = np.array([label_on_mujoco(models[scenes[i]], controller, starts.qpos[i],
+                                      starts.qvel[i], config) for i in picked])
     same = (again == SUCCESS) == (outcome[picked] == SUCCESS)
     return {"states": int(len(picked)), "agreement": round(float(same.mean()), 4)}
 

@@ -7,8 +7,10 @@ handed over instead). Push recovery: run `seed` draws its push from band
 `BANDS[seed % 3]`, so any run of consecutive seeds cycles through the bands, and a run
 ends once balanced. The stunt (sit, rise, walk, plunge down stairs, get up; a layout
 drawn from its seed) hands the figure to the voluntary controllers as well, and to the
-automatic ones where they follow them. States captured among props are moved into their
-controller's own scene (`mjx_compose.reframe`); those with no place there are dropped.
+automatic ones where they follow them. States captured among props are moved into the
+scene their controller is sampled in that fits those props best (`Controller.sample_scenes`,
+`mjx_compose.reframe`: a chair of the nearest seat height); those with no place there are
+dropped.
 
 Holds (`learn`'s harvest): while a sustaining controller keeps the figure after its
 post-conditions hold (sit-to-crouch's squat, prone-to-kneel's kneel), waiting for the
@@ -17,6 +19,12 @@ s of such a hold (up to `HOLD_LIMIT` states) the state is also captured for each
 automatic controller whose manual pre-conditions hold there. Under manual pre-conditions
 a hold lasts a step; under learned ones it lasts as long as the next controller's learned
 pre-condition says no, so these are the states a learned pre-condition misses.
+
+Waits (`learn`'s harvest, too): while a user's command waits for its controller's
+pre-conditions (the stunt asks for sit-to-crouch while the figure sits), every `HOLD_EVERY`
+s (up to `HOLD_LIMIT` states) the state is captured for the asked-for controller where its
+manual pre-conditions hold. Under manual pre-conditions such a command is granted at once;
+under learned ones it waits, or is refused, where the learned pre-condition says no.
 """
 
 from __future__ import annotations
@@ -55,16 +63,19 @@ class Harvest(NamedTuple):
     balanced: int  # runs that ended upright and balanced (the stunt: completed)
     dropped: dict = {}  # controller -> captured states with no place in its own scene
     holds: dict = {}  # controller -> states captured in holds (`HOLD_OFFSET`)
+    waits: dict = {}  # controller -> states captured while a command for it waited
+    scenes: dict = {}  # controller -> (k,) which of its `sample_scenes` each state is in
 
 
 class HandoverCapture:
     """A supervisor's `on_step` hook that captures, at every hand-over to a controller
     of `names`, the state the bid saw and the states `offsets` s before and after it;
-    with `hold_for`, also the states of holds for those controllers (module docstring).
-    `begin(supervisor)` after each reset."""
+    with `hold_for`, also the states of holds for those controllers, and with `waits`, the
+    states in which a command waits (module docstring). `begin(supervisor)` after each
+    reset."""
 
     def __init__(self, names: Sequence[str], dt: float, offsets: Sequence[float],
-                 hold_for: Sequence[str] = ()):
+                 hold_for: Sequence[str] = (), waits: bool = False):
         self.dt, self.names = dt, list(names)
         self.shifts = np.round(np.asarray(offsets) / dt).astype(int)
         self.rows = {n: [] for n in self.names if n != "default"}
@@ -72,12 +83,14 @@ class HandoverCapture:
         self.hold_for = [self.names.index(n) for n in hold_for if n in self.rows]
         self.hold_every = max(int(round(HOLD_EVERY / dt)), 1)
         self.holds = dict.fromkeys(self.rows, 0)  # states captured in holds
+        self.capture_waits, self.waits = waits, dict.fromkeys(self.rows, 0)
         self.seed = 0
         self.recent = collections.deque(maxlen=int(max(0, -self.shifts.min())) + 1)
 
     def begin(self, supervisor: Supervisor, seed: int = 0) -> None:
         self.seed, self.step, self.due, self.active = seed, 0, [], supervisor.active
         self.held = 0  # steps of the current activation with its post-conditions holding
+        self.request, self.waited = None, 0  # the waiting command, and its steps so far
         self.recent.clear()
         self.recent.append(self._state(supervisor))
 
@@ -106,6 +119,8 @@ class HandoverCapture:
             self.due.remove(item)
         if self.hold_for and supervisor.post_holds and self.names[active] != "default":
             self._capture_hold(supervisor, state)
+        if self.capture_waits:
+            self._capture_wait(supervisor, state)
         self.recent.append(state)
 
     def _capture_hold(self, supervisor: Supervisor, state) -> None:
@@ -116,6 +131,21 @@ class HandoverCapture:
             if i != self.active and supervisor.manual_margins[i] > 0:
                 self.rows[self.names[i]].append((*state, HOLD_OFFSET, self.seed))
                 self.holds[self.names[i]] += 1
+
+    def _capture_wait(self, supervisor: Supervisor, state) -> None:
+        request = supervisor.request
+        if request is None or request == self.active:
+            self.request = None
+            return
+        if request != self.request:
+            self.request, self.waited = request, 0
+        self.waited += 1
+        name = self.names[request]
+        if self.waited % self.hold_every or self.waited // self.hold_every > HOLD_LIMIT \
+                or name not in self.rows or supervisor.manual_margins[request] <= 0:
+            return
+        self.rows[name].append((*state, HOLD_OFFSET, self.seed))
+        self.waits[name] += 1
 
     @staticmethod
     def _state(supervisor: Supervisor):
@@ -133,15 +163,14 @@ def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = 
             scenario: str = "push-recovery", holds: bool = False) -> Harvest:
     """Runs `scenario` under a supervisor (manual pre-conditions, or `preconditions`
     answering as `outside_data` says) for each seed and collects the hand-over states
-    (and with `holds`, the states of holds: module docstring)."""
+    (and with `holds`, the states of holds and waits: module docstring)."""
     if scenario not in HARVESTED_SCENARIOS:
         raise UserError(f"cannot harvest scenario {scenario!r}; known: "
                         f"{', '.join(HARVESTED_SCENARIOS)}")
     run = _push_recovery_runs if scenario == "push-recovery" else _scenario_runs
     bar = _bar(progress, len(seeds), label)
-    hold_for = automatic_names(model_name) if holds else ()
     collected, capture, balanced, dropped = run(model_name, seeds, preconditions,
-                                                outside_data, offsets, bar, scenario, hold_for)
+                                                outside_data, offsets, bar, scenario, holds)
     if bar is not None:
         bar.close()
     return _assemble(model_name, collected, capture, len(seeds), balanced, dropped, {
@@ -151,8 +180,13 @@ def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = 
         "outside_data": outside_data})
 
 
+def _capture(model_name, names, dt, offsets, holds: bool) -> HandoverCapture:
+    return HandoverCapture(names, dt, offsets, automatic_names(model_name) if holds else (),
+                           waits=holds)
+
+
 def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
-                        scenario, hold_for):
+                        scenario, holds):
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.scenarios import pelvis_push, random_push, start_state
@@ -164,7 +198,7 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
     qpos0, qvel0 = start_state(model, scenario)
     supervisor.reset(qpos0, qvel0)
     supervisor.warm_up()
-    capture = HandoverCapture(names, model.dt, offsets, hold_for)
+    capture = _capture(model_name, names, model.dt, offsets, holds)
     collected = {n: [] for n in capture.rows}
     balanced = 0
     for seed in seeds:
@@ -174,7 +208,7 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
         capture.begin(supervisor, seed)
         balanced += _one_run(supervisor, push, capture)
         for name, rows in capture.take().items():
-            collected[name] += rows
+            collected[name] += [(*row, 0) for row in rows]  # the flat floor: scene 0
         _tick(bar, balanced)
     return collected, capture, balanced, {}
 
@@ -198,18 +232,19 @@ def _one_run(supervisor, push, capture: HandoverCapture) -> bool:
 
 
 def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar, scenario,
-                   hold_for):
+                   holds):
     """Whole scenario runs (`run_scenario`), each state moved into its controller's own
     scene."""
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.scenarios import run_scenario
-    from mjx_compose.reframe import reframe
+    from mjx_compose.reframe import nearest_scene, reframe
 
     base = load_model(model_name)
     names = controller_names(model_name)
-    targets = {n: own_scene_model(model_name, make_controller(model_name, n)) for n in names}
-    capture = HandoverCapture(names, base.dt, offsets, hold_for)
+    targets = {n: sample_scene_models(model_name, make_controller(model_name, n))
+               for n in names}
+    capture = _capture(model_name, names, base.dt, offsets, holds)
     collected = {n: [] for n in capture.rows}
     dropped = dict.fromkeys(capture.rows, 0)
     balanced = 0
@@ -218,21 +253,22 @@ def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
                                  learned_only=outside_data == "no", capture=capture)
         source = with_scene(model_name, _scene_of(result))
         for name, rows in capture.take().items():
+            k = nearest_scene(source, targets[name]) if rows else 0
             for qpos, qvel, offset, run_seed in rows:
-                moved = reframe(source, targets[name], qpos, qvel)
+                moved = reframe(source, targets[name][k], qpos, qvel)
                 if moved is None:
                     dropped[name] += 1
                 else:
-                    collected[name].append((*moved, offset, run_seed))
+                    collected[name].append((*moved, offset, run_seed, k))
         balanced += bool(result.get("stunt_completed", result["ended_balanced"]))
         _tick(bar, balanced)
     return collected, capture, balanced, dropped
 
 
-def own_scene_model(model_name: str, controller):
-    """The model among whose props `controller` is sampled (`Controller.nominal_scene`)."""
-    scene = controller.nominal_scene()
-    return load_model(model_name) if scene is None else with_scene(model_name, scene)
+def sample_scene_models(model_name: str, controller) -> list:
+    """The models among whose props `controller` is sampled (`Controller.sample_scenes`)."""
+    return [load_model(model_name) if scene is None else with_scene(model_name, scene)
+            for scene in controller.sample_scenes()]
 
 
 def _scene_of(result: dict):
@@ -248,17 +284,20 @@ def _tick(bar, balanced: int) -> None:
 
 
 def _assemble(model_name, collected, capture, runs, balanced, dropped, source) -> Harvest:
-    starts, offsets, seeds = {}, {}, {}
+    starts, offsets, seeds, scenes = {}, {}, {}, {}
     for name, rows in collected.items():
         if not rows:
             continue
-        qpos, qvel, offset, seed = zip(*rows)
+        qpos, qvel, offset, seed, scene = zip(*rows)
         starts[name] = StartSet(np.asarray(qpos, np.float32), np.asarray(qvel, np.float32),
                                 model_name, {**source, "controller": name})
         offsets[name] = np.round(np.asarray(offset, np.float64), 4)
         seeds[name] = np.asarray(seed, np.int64)
+        scenes[name] = np.asarray(scene, np.int64)
     holds = {n: c for n, c in capture.holds.items() if c}
-    return Harvest(starts, offsets, seeds, capture.handovers, runs, balanced, dropped, holds)
+    waits = {n: c for n, c in capture.waits.items() if c}
+    return Harvest(starts, offsets, seeds, capture.handovers, runs, balanced, dropped, holds,
+                   waits, scenes)
 
 
 def require_handovers(result: Harvest, names: Sequence[str]) -> None:

@@ -6,14 +6,16 @@ Each round harvests hand-over states from push-recovery runs and, on a model wit
 voluntary repertoire, from stunt runs (sit, rise, walk, plunge down stairs, get up; round
 1 under manual pre-conditions, later rounds under the previous round's learned
 pre-conditions alone; with the states of holds, where a sustaining controller waited for
-the next to bid: `harvest`), samples each controller from them (plus its nominal state, where it
-has one) with a short perturbation, among its own props (`Controller.nominal_scene`), and
-trains the JAX SVM on every round's samples so far. The folder:
+the next to bid, and of commands waiting for their controller: `harvest`), samples each
+controller from them (plus its nominal state, where it has one) with a short
+perturbation, among its own props (`Controller.nominal_scene`), and trains the JAX SVM on
+every round's samples so far. The folder:
 
     OUT/learn.json                     the settings (a rerun with others is refused)
     OUT/round-R/harvest.json           hand-overs and runs of round R
-    OUT/round-R/starts/<controller>.npz
-    OUT/round-R/data/<controller>/     a dataset (`mjx-compose inspect`)
+    OUT/round-R/starts/<controller>.npz   (<controller>@K.npz: in its K-th sample scene,
+                                       a chair of another height, `Controller.sample_scenes`)
+    OUT/round-R/data/<controller>/     a dataset (`mjx-compose inspect`; @K alike)
     OUT/round-R/data/<controller>-wider/  more, where every sample ended alike
     OUT/round-R/preconditions/<controller>/
     OUT/preconditions/<controller>/    the last round's: what `run` and `evaluate` take
@@ -148,7 +150,7 @@ def run(settings: LearnSettings, out, overwrite: bool = False, progress: bool = 
         start = time.perf_counter()
         rows = {c: {"controller": c, "sample_s": 0.0, "harvested_states": 0}
                 for c in settings.controllers}
-        own_groups = {c: [] for c in settings.controllers}  # per round: each start's group
+        own_groups = {c: {} for c in settings.controllers}  # per dataset: each start's group
         for r in range(1, settings.rounds + 1):
             _round(settings, out, r, rows, own_groups, progress, say)
         final = out / "preconditions"
@@ -174,7 +176,6 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
            progress, say):
     from controllers import make_controller
     from learning import train
-    from mjx_compose.app import sample_job
 
     model = load_model(settings.model)
     folder = out / f"round-{r}"
@@ -183,32 +184,34 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
     for k, name in enumerate(settings.controllers, 1):
         controller = make_controller(settings.model, name)
         row = rows[name]
-        chosen, groups = _start_rows(model, controller, starts, settings.seed + r - 1)
-        if chosen is None:
+        plans = _scene_plans(model, controller, starts, settings.seed + r - 1, settings.n)
+        if not plans:
             raise UserError(f"round {r}: no hand-overs to {name} and it has no nominal state; "
                             f"nothing to sample it from (more --runs)")
-        row["harvested_states"] += 0 if name not in starts else starts[name].count
-        say(f"round {r}/{settings.rounds} [{k}/{len(settings.controllers)}] {name}: "
-            f"{settings.n} samples from " + ", ".join(
-                f"{count} {group}" for group, count in chosen.source["states"].items())
-            + " states")
-        sample_job.run(settings.model, name, settings.n, settings.seed + r - 1,
-                       folder / "data" / name, config, progress=progress, starts=chosen)
-        meta = json.loads((folder / "data" / name / "meta.json").read_text())
-        row["sample_s"] = round(row["sample_s"] + meta.get("wall_s", 0.0), 1)  # when sampled
-        own_groups[name].append(groups)
+        row["harvested_states"] += sum(s.count for key, s in starts.items()
+                                       if split_key(key)[0] == name)
+        for scene, chosen, groups, n in plans:
+            key = start_key(name, scene)
+            say(f"round {r}/{settings.rounds} [{k}/{len(settings.controllers)}] {key}: "
+                f"{n} samples from " + ", ".join(
+                    f"{count} {group}" for group, count in chosen.source["states"].items())
+                + " states" + _scene_words(controller, scene))
+            _sample_into(settings, controller, chosen, n, r, folder / "data" / key,
+                         config, row, progress)
+            own_groups[name][str(folder / "data" / key)] = groups
         if _one_class(_datasets(out, name, r)):
             say(f"  every {name} sample ended alike: {settings.n} more with the nominal-state "
                 f"perturbation (0.3 s, up to 250 N)")
-            sample_job.run(settings.model, name, settings.n, settings.seed + r - 1,
-                           folder / "data" / f"{name}{WIDER}", wider_config(config),
-                           progress=progress, starts=chosen)
-            meta = json.loads((folder / "data" / f"{name}{WIDER}" / "meta.json").read_text())
-            row["sample_s"] = round(row["sample_s"] + meta.get("wall_s", 0.0), 1)
+            for scene, chosen, groups, n in plans:
+                key = start_key(name, scene)
+                _sample_into(settings, controller, chosen, n, r,
+                             folder / "data" / f"{key}{WIDER}", wider_config(config), row,
+                             progress)
+                own_groups[name][str(folder / "data" / f"{key}{WIDER}")] = groups
             row["widened_rounds"] = row.get("widened_rounds", []) + [r]
         data = _datasets(out, name, r)
-        own = np.concatenate([_from_own_handover(path, own_groups[name][q - 1])
-                              for q, path in data])
+        own = np.concatenate([_from_own_handover(path, own_groups[name][str(path)])
+                              for _, path in data])
         data = [path for _, path in data]
         result = _trained(folder / "preconditions" / name, data)
         if result is None:
@@ -226,6 +229,39 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                    C=result["C"], gamma=float(result["gamma"]),
                    train_s=round(result["train_seconds"]
                                  + result.get("search", {}).get("seconds", 0.0), 1))
+
+
+def _sample_into(settings: LearnSettings, controller, starts: StartSet, n: int, r: int,
+                 folder: pathlib.Path, config: SamplerConfig, row: dict, progress) -> None:
+    from mjx_compose.app import sample_job
+
+    scene = controller.sample_scenes()[_scene_index(folder.name)]
+    sample_job.run(settings.model, controller.name, n, settings.seed + r - 1, folder, config,
+                   progress=progress, starts=starts, scene=scene)
+    meta = json.loads((folder / "meta.json").read_text())
+    row["sample_s"] = round(row["sample_s"] + meta.get("wall_s", 0.0), 1)  # when sampled
+
+
+def _scene_index(dataset_name: str) -> int:
+    return split_key(dataset_name.removesuffix(WIDER))[1]
+
+
+def _scene_words(controller, scene: int) -> str:
+    scenes = controller.sample_scenes()
+    if len(scenes) == 1:
+        return ""
+    return f" (among {scenes[scene].describe()})"
+
+
+def start_key(name: str, scene: int) -> str:
+    """The name of a controller's start set (and dataset) in its `scene`-th sample scene:
+    the controller's own name in its first."""
+    return name if scene == 0 else f"{name}@{scene}"
+
+
+def split_key(key: str) -> tuple[str, int]:
+    name, _, scene = key.partition("@")
+    return name, int(scene or 0)
 
 
 def _trained(folder: pathlib.Path, data: list) -> dict | None:
@@ -263,13 +299,19 @@ def wider_config(config: SamplerConfig) -> SamplerConfig:
 
 
 def _datasets(out: pathlib.Path, name: str, r: int) -> list:
-    """(round, folder) of every dataset of `name` sampled in rounds 1-r."""
+    """(round, folder) of every dataset of `name` sampled in rounds 1-r (each round: its
+    scenes in order, each with its wider samples after it)."""
     found = []
     for q in range(1, r + 1):
-        for suffix in ("", WIDER):
-            path = out / f"round-{q}" / "data" / f"{name}{suffix}"
-            if (path / "meta.json").exists():
-                found.append((q, path))
+        data = out / f"round-{q}" / "data"
+        keys = sorted({split_key(p.name.removesuffix(WIDER)) for p in data.glob(f"{name}*")
+                       if split_key(p.name.removesuffix(WIDER))[0] == name},
+                      key=lambda item: item[1])
+        for _, scene in keys:
+            for suffix in ("", WIDER):
+                path = data / f"{start_key(name, scene)}{suffix}"
+                if (path / "meta.json").exists():
+                    found.append((q, path))
     return found
 
 
@@ -298,32 +340,36 @@ def _from_own_handover(folder: pathlib.Path, tags) -> "np.ndarray":
 
 
 @functools.cache
-def _scene_of(model_name: str, controller_name: str):
+def _scene_of(model_name: str, key: str):
+    """The scene the start set `key` (`start_key`) is sampled in."""
     from controllers import make_controller
 
-    return make_controller(model_name, controller_name).nominal_scene()
+    name, scene = split_key(key)
+    return make_controller(model_name, name).sample_scenes()[scene]
 
 
-def _start_set(model, controller, harvested: dict, seed: int) -> StartSet | None:
-    return _start_rows(model, controller, harvested, seed)[0]
+def _start_set(model, controller, harvested: dict, seed: int, scene: int = 0
+               ) -> StartSet | None:
+    return _start_rows(model, controller, harvested, seed, scene)[0]
 
 
-def _start_rows(model, controller, harvested: dict, seed: int):
+def _start_rows(model, controller, harvested: dict, seed: int, scene: int = 0):
     """(start set, the group of each of its rows): `START_CAPACITY` start states for
-    `controller`: its own hand-over states of the round, the other controllers' that are
-    sampled among the same props, and its nominal state, in `START_SHARES` (renormalized
-    over the groups it has), each group's states cycled to fill its share, in an order
-    shuffled by `seed` so that any number of samples keeps the shares."""
+    `controller` in its `scene`-th sample scene: its own hand-over states there, the other
+    controllers' that are sampled among the same props, and (its first scene) its nominal
+    state, in `START_SHARES` (renormalized over the groups it has), each group's states
+    cycled to fill its share, in an order shuffled by `seed` so that any number of samples
+    keeps the shares."""
     groups = {}
-    own = harvested.get(controller.name)
+    own = harvested.get(start_key(controller.name, scene))
     if own is not None:
         groups["own"] = own
-    scene = controller.nominal_scene()
-    others = [s for name, s in sorted(harvested.items()) if name != controller.name
-              and _scene_of(model.name, name) == scene]
+    props = controller.sample_scenes()[scene]
+    others = [s for key, s in sorted(harvested.items()) if split_key(key)[0] != controller.name
+              and _scene_of(model.name, key) == props]
     if others:
         groups["others"] = functools.reduce(StartSet.joined, others)
-    if controller.nominal_state(model) is not None:
+    if scene == 0 and controller.nominal_state(model) is not None:
         groups["nominal"] = StartSet.nominal(model, controller)
     if not groups or set(groups) == {"others"}:
         return None, None
@@ -344,6 +390,27 @@ def _start_rows(model, controller, harvested: dict, seed: int):
     return starts, np.concatenate(tags)[order]
 
 
+def _scene_plans(model, controller, harvested: dict, seed: int, n: int) -> list:
+    """(scene, start set, groups, samples) for each of `controller`'s sample scenes that
+    has states to sample from: `n` samples split over them in proportion to the harvested
+    states in each, the nominal state (first scene) counting as a third of them all."""
+    plans, weights = [], []
+    total = sum(s.count for key, s in harvested.items() if split_key(key)[0] == controller.name)
+    for scene in range(len(controller.sample_scenes())):
+        chosen, groups = _start_rows(model, controller, harvested, seed, scene)
+        if chosen is None:
+            continue
+        own = chosen.source["states"].get("own", 0)
+        nominal = "nominal" in chosen.source["states"]
+        plans.append((scene, chosen, groups))
+        weights.append(own + (max(total, 1) / 3 if nominal else 0))
+    if len(plans) == 1:
+        return [(*plans[0], n)]
+    counts = np.floor(n * np.asarray(weights) / sum(weights)).astype(int)
+    counts[np.argmax(weights)] += n - counts.sum()
+    return [(*plan, int(c)) for plan, c in zip(plans, counts) if c > 0]
+
+
 def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say) -> dict:
     """Round `r`'s hand-over states per controller, harvested once and kept on disk: from
     push-recovery runs and, where the model has the stunt's controllers, stunt runs."""
@@ -355,8 +422,8 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
     model = load_model(settings.model)
     if summary.exists():
         meta = json.loads(summary.read_text())
-        return {name: load_starts(folder / "starts" / f"{name}.npz", model, capacity=None)
-                for name in meta["controllers_with_states"]}
+        return {key: load_starts(folder / "starts" / f"{key}.npz", model, capacity=None)
+                for key in meta.get("start_sets", meta.get("controllers_with_states"))}
     learned = None
     if r > 1:
         from controllers.registry import controller_names
@@ -386,24 +453,38 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
             "stunt" else "ended balanced") + "; hand-overs: "
             + ", ".join(f"{n} {c}" for n, c in result.handovers.items() if c)
             + ("; held states: " + ", ".join(f"{n} {c}" for n, c in result.holds.items())
-               if result.holds else ""))
+               if result.holds else "")
+            + ("; states of waiting commands: " + ", ".join(
+                f"{n} {c}" for n, c in result.waits.items()) if result.waits else ""))
         parts.append(result)
         runs[scenario] = {"runs": result.runs, "balanced": result.balanced,
                           "handovers": result.handovers, "dropped": result.dropped,
-                          "held_states": result.holds}
+                          "held_states": result.holds, "waited_states": result.waits}
     starts = {}
     for result in parts:
-        for name, part in result.starts.items():
-            starts[name] = part if name not in starts else starts[name].joined(part)
-    for name, part in starts.items():
-        part.save(folder / "starts" / f"{name}.npz")
+        for key, part in _by_scene(result).items():
+            starts[key] = part if key not in starts else starts[key].joined(part)
+    for key, part in starts.items():
+        part.save(folder / "starts" / f"{key}.npz")
     folder.mkdir(parents=True, exist_ok=True)
     summary.write_text(json.dumps({
         "runs": sum(p.runs for p in parts), "scenarios": runs,
         "wall_s": round(time.perf_counter() - began, 1),
-        "controllers_with_states": sorted(starts),
+        "start_sets": sorted(starts),
         "states": {n: s.count for n, s in starts.items()}}, indent=2) + "\n")
     return starts
+
+
+def _by_scene(result) -> dict:
+    """A harvest's start sets, split by the sample scene of each state (`start_key`)."""
+    found = {}
+    for name, part in result.starts.items():
+        scene = result.scenes.get(name, np.zeros(part.count, np.int64))
+        for k in np.unique(scene):
+            rows = scene == k
+            found[start_key(name, int(k))] = part._replace(qpos=part.qpos[rows],
+                                                           qvel=part.qvel[rows])
+    return found
 
 
 def _hyper(row: dict) -> str:

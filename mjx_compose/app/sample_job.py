@@ -116,15 +116,15 @@ def _counts(outcomes: list[np.ndarray]) -> dict:
 
 def run(model_name: str, controller_name: str, n: int, seed: int, out,
         config: SamplerConfig, overwrite: bool = False, progress: bool = True,
-        chunk_timeout: float = DEFAULT_CHUNK_TIMEOUT, starts=None) -> dict:
+        chunk_timeout: float = DEFAULT_CHUNK_TIMEOUT, starts=None, scene=None) -> dict:
     """`starts`: a `StartSet` (or the path of one) to perturb from; default the
     controller's nominal state. A controller whose nominal state needs props (a chair) is
-    sampled among them (`Controller.nominal_scene`)."""
+    sampled among them (`Controller.nominal_scene`), or among `scene`'s."""
     from controllers import make_controller
 
     base = load_model(model_name)
     controller = make_controller(model_name, controller_name)
-    scene = controller.nominal_scene()
+    scene = controller.nominal_scene() if scene is None else scene
     model = base if scene is None else with_scene(model_name, scene)
     if n < 1:
         raise UserError(f"--n must be at least 1, got {n}")
