@@ -198,7 +198,7 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                 + " states" + _scene_words(controller, scene))
             _sample_into(settings, controller, chosen, n, r, folder / "data" / key,
                          config, row, progress)
-            own_groups[name][str(folder / "data" / key)] = groups
+            own_groups[name][str(folder / "data" / key)] = groups  # and its wider samples
         if _one_class(_datasets(out, name, r)):
             say(f"  every {name} sample ended alike: {settings.n} more with the nominal-state "
                 f"perturbation (0.3 s, up to 250 N)")
@@ -207,11 +207,10 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                 _sample_into(settings, controller, chosen, n, r,
                              folder / "data" / f"{key}{WIDER}", wider_config(config), row,
                              progress)
-                own_groups[name][str(folder / "data" / f"{key}{WIDER}")] = groups
             row["widened_rounds"] = row.get("widened_rounds", []) + [r]
         data = _datasets(out, name, r)
-        own = np.concatenate([_from_own_handover(path, own_groups[name][str(path)])
-                              for _, path in data])
+        own = np.concatenate([_from_own_handover(
+            path, own_groups[name][str(path).removesuffix(WIDER)]) for _, path in data])
         data = [path for _, path in data]
         result = _trained(folder / "preconditions" / name, data)
         if result is None:
