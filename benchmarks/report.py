@@ -119,6 +119,7 @@ STUNT_STAGES = (
     ("sit-to-crouch > crouch-to-stand > balance", "crouch-to-stand failed on the way up "
                                                   "(the figure fell and did not get up)"),
     ("walk", "walk's learned pre-condition refused the standing figure"),
+    ("walk > balance", "the figure fell while walking or stopping"),
     ("plunge-and-roll", "plunge-and-roll's learned pre-condition refused the figure on the "
                         "landing"),
 )

@@ -503,6 +503,17 @@ def sampler_for(model: Model, controller: Controller, chunk_size: int) -> Sample
     return Sampler(model, controller, chunk_size)
 
 
+def release_samplers() -> None:
+    """Frees every compiled sampler (`sampler_for`) and JAX's in-memory program caches.
+    A compiled planar sampler holds about 3,700 memory mappings of machine code, and a
+    Linux process may hold 65,530 (`vm.max_map_count`): a job that samples many
+    controllers and scenes in one process (`learn`, `evaluate`) releases each sampler when
+    done with it, or dies after about 17 ("LLVM ERROR: Unable to allocate section memory",
+    or a segfault). A later `sampler_for` loads the program again from the disk cache."""
+    sampler_for.cache_clear()
+    jax.clear_caches()
+
+
 def sample(model: Model, controller: Controller, n: int, seed: int,
            config: SamplerConfig | None = None, starts: StartSet | None = None) -> Batch:
     """Samples `n` labelled starts in memory (the CLI's `sample` writes them to disk),

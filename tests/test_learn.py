@@ -272,11 +272,17 @@ def test_a_rerun_may_add_rounds_but_not_drop_them_or_change_anything_else(tmp_pa
 
 
 @pytest.mark.slow
-def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys):
+def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys, monkeypatch):
     out = tmp_path / "learned"
+    # As if round 1's samples all ended alike: it samples 64 more, wider (plunge-and-roll's).
+    calls = []
+    one_class = lambda data: not calls.append(data) and len(calls) == 1  # noqa: E731
+    monkeypatch.setattr(learn_job, "_one_class", one_class)
     report = learn_job.run(_tiny_settings(), out, progress=False, say=quiet)
     row = report["controllers"][0]
-    assert row["controller"] == "balance" and row["samples"] == 128  # two rounds of 64
+    assert row["controller"] == "balance" and row["samples"] == 192  # 2 rounds of 64, 64 wider
+    assert row["widened_rounds"] == [1]
+    assert (out / "round-1" / "data" / f"balance{learn_job.WIDER}" / "meta.json").is_file()
     assert (out / "preconditions" / "balance" / "precondition.json").is_file()
     second = json.loads((out / "round-2" / "harvest.json").read_text())
     runs = second["scenarios"]

@@ -24,7 +24,7 @@ import numpy as np
 from mjx_compose.errors import UserError
 from mjx_compose.model import Model, load_model
 from mjx_compose.sampler import (DIVERGED, FAILURE, SUCCESS, SamplerConfig, effective_config,
-                                 sampler_for)
+                                 release_samplers, sampler_for)
 from mjx_compose.starts import START_CAPACITY, StartSet
 
 CHAINS = ("manual", "learned-only")
@@ -165,6 +165,7 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
             row["inside_share"] = round(float(inside.mean()), 4)
         row["mujoco_agreement"] = _agreement(models, scenes, controller, starts, outcome,
                                              mujoco_check, config)
+        release_samplers()
         rows.append(row)
     return {"model": model_name, "scenario": scenario, "preconditions": str(preconditions),
             "chain": chain,

@@ -39,7 +39,7 @@ import numpy as np
 
 from mjx_compose.errors import UserError
 from mjx_compose.model import load_model
-from mjx_compose.sampler import SamplerConfig
+from mjx_compose.sampler import SamplerConfig, release_samplers
 from mjx_compose.starts import START_CAPACITY, StartSet
 from mjx_compose.starts import load as load_starts
 
@@ -59,7 +59,7 @@ def default_sampler_config() -> SamplerConfig:
 class LearnSettings:
     model: str
     controllers: tuple
-    rounds: int = 3  # the third harvests the holds the second's learned ones leave
+    rounds: int = 4  # each harvests the holds and waits the previous one's learned ones leave
     runs: int = 100  # push-recovery runs harvested per round
     stunt_runs: int = 40  # stunt runs harvested per round (a model with the stunt's controllers)
     first_seed: int = 0  # round R harvests seeds first_seed + (R-1)*runs ...
@@ -208,6 +208,7 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                              folder / "data" / f"{key}{WIDER}", wider_config(config), row,
                              progress)
             row["widened_rounds"] = row.get("widened_rounds", []) + [r]
+        release_samplers()
         data = _datasets(out, name, r)
         own = np.concatenate([_from_own_handover(
             path, own_groups[name][str(path).removesuffix(WIDER)]) for _, path in data])
@@ -249,7 +250,11 @@ def _scene_words(controller, scene: int) -> str:
     scenes = controller.sample_scenes()
     if len(scenes) == 1:
         return ""
-    return f" (among {scenes[scene].describe()})"
+    where = f"its sample scene {scene + 1} of {len(scenes)}"
+    if scenes[scene] is None or not scenes[scene].boxes:
+        return f" ({where}: the flat floor)"
+    anchor = scenes[scene].boxes[0]  # its first prop: a chair's seat
+    return f" ({where}: {anchor.name} top {anchor.z1:.2f} m)"
 
 
 def start_key(name: str, scene: int) -> str:
