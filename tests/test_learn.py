@@ -187,20 +187,25 @@ def test_inside_its_data_the_learned_margin_decides(planar):
     assert supervisor.margins[1] == pytest.approx(-2.0, abs=0.05)
 
 
+def _refused_everywhere(planar, scene, names):
+    """A supervisor (and its controllers) in which the last of `names` has a learned
+    pre-condition that says no everywhere, and the others manual ones."""
+    never = dataclasses.replace(_constant_precondition(
+        planar, np.zeros(len(feature_names(planar))), 1e6), controller=names[-1],
+        intercept=-3.0)
+    controllers = [make_controller("planar", n) for n in names]
+    return Supervisor(scene, controllers, {names[-1]: never},
+                      SupervisorConfig(outside_data="manual")), controllers
+
+
 @pytest.mark.slow
 def test_a_hold_the_next_controller_refuses_is_captured_for_it_and_it_rises_from_there(planar):
     # kneel-to-crouch reaches its squat and holds it (it sustains) while crouch-to-stand's
     # learned pre-condition says no everywhere: the hold's states are what it missed.
     from mjx_compose.app.harvest import HOLD_LIMIT, HandoverCapture
-    from mjx_compose.sampler import SUCCESS
 
     names = ["default", "kneel-to-crouch", "crouch-to-stand"]
-    never = dataclasses.replace(_constant_precondition(
-        planar, np.zeros(len(feature_names(planar))), 1e6), controller="crouch-to-stand",
-        intercept=-3.0)
-    controllers = [make_controller("planar", n) for n in names]
-    supervisor = Supervisor(planar, controllers, {"crouch-to-stand": never},
-                            SupervisorConfig(outside_data="manual"))
+    supervisor, controllers = _refused_everywhere(planar, planar, names)
     kneel = controllers[1]
     supervisor.reset(*kneel.nominal_state(planar))
     capture = HandoverCapture(names, planar.dt, (0.0,), hold_for=names)  # default: never
@@ -214,12 +219,17 @@ def test_a_hold_the_next_controller_refuses_is_captured_for_it_and_it_rises_from
     assert 5 <= len(held) <= HOLD_LIMIT and capture.holds["crouch-to-stand"] == len(held)
     assert all(np.isnan(offset) for _, _, offset, _ in held)
     assert [offset for _, _, offset, _ in rows["kneel-to-crouch"]] == [0.0]  # its hand-over
-    rise = make_controller("planar", "crouch-to-stand")
-    starts = StartSet(np.array([q for q, *_ in held], np.float32),
-                      np.array([v for _, v, *_ in held], np.float32), "planar", {})
-    assert np.all(evaluate_job.manual_margins(planar, rise, starts) > 0)
-    qpos, qvel, _, _ = held[-1]
-    assert evaluate_job.label_on_mujoco(planar, rise, qpos, qvel,
+    _assert_missed(planar, make_controller("planar", "crouch-to-stand"), held)
+
+
+def _assert_missed(scene, controller, captured) -> None:
+    """Every captured state is one where `controller`'s manual pre-conditions hold, and
+    alone (MuJoCo C) it succeeds from the last of them."""
+    starts = StartSet(np.array([q for q, *_ in captured], np.float32),
+                      np.array([v for _, v, *_ in captured], np.float32), "planar", {})
+    assert np.all(evaluate_job.manual_margins(scene, controller, starts) > 0)
+    qpos, qvel, _, _ = captured[-1]
+    assert evaluate_job.label_on_mujoco(scene, controller, qpos, qvel,
                                         evaluate_job.labelling_config()) == SUCCESS
 
 
@@ -353,12 +363,7 @@ def test_a_command_the_learned_precondition_keeps_waiting_is_captured_for_its_co
 
     names = ["default", "stand-to-sit", "sit-to-crouch"]
     scene = with_scene("planar", chair_scene())
-    never = dataclasses.replace(_constant_precondition(
-        planar, np.zeros(len(feature_names(planar))), 1e6), controller="sit-to-crouch",
-        intercept=-3.0)
-    controllers = [make_controller("planar", n) for n in names]
-    supervisor = Supervisor(scene, controllers, {"sit-to-crouch": never},
-                            SupervisorConfig(outside_data="manual"))
+    supervisor, controllers = _refused_everywhere(planar, scene, names)
     rise = controllers[2]
     supervisor.reset(*controllers[1].nominal_state(planar),
                      [UserCommand(0.1, "stand-to-sit"), UserCommand(3.0, "sit-to-crouch")])
@@ -371,12 +376,7 @@ def test_a_command_the_learned_precondition_keeps_waiting_is_captured_for_its_co
     waited = capture.take()["sit-to-crouch"]
     assert 5 <= len(waited) <= HOLD_LIMIT and capture.waits["sit-to-crouch"] == len(waited)
     assert all(np.isnan(offset) for _, _, offset, _ in waited)
-    starts = StartSet(np.array([q for q, *_ in waited], np.float32),
-                      np.array([v for _, v, *_ in waited], np.float32), "planar", {})
-    assert np.all(evaluate_job.manual_margins(scene, rise, starts) > 0)
-    qpos, qvel, _, _ = waited[-1]
-    assert evaluate_job.label_on_mujoco(scene, rise, qpos, qvel,
-                                        evaluate_job.labelling_config()) == SUCCESS
+    _assert_missed(scene, rise, waited)
 
 
 @pytest.mark.slow
