@@ -233,8 +233,8 @@ def _one_run(supervisor, push, capture: HandoverCapture) -> bool:
 
 def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar, scenario,
                    holds):
-    """Whole scenario runs (`run_scenario`), each state moved into its controller's own
-    scene."""
+    """Whole scenario runs (`run_scenario`), each state moved into the sample scene of its
+    controller nearest the run's props."""
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.scenarios import run_scenario

@@ -8,7 +8,7 @@ voluntary repertoire, from stunt runs (sit, rise, walk, plunge down stairs, get 
 pre-conditions alone; with the states of holds, where a sustaining controller waited for
 the next to bid, and of commands waiting for their controller: `harvest`), samples each
 controller from them (plus its nominal state, where it has one) with a short
-perturbation, among its own props (`Controller.nominal_scene`), and trains the JAX SVM on
+perturbation, among its own props (`Controller.sample_scenes`), and trains the JAX SVM on
 every round's samples so far. The folder:
 
     OUT/learn.json                     the settings (a rerun with others is refused)
