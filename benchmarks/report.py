@@ -136,7 +136,8 @@ def _stunt_learned_note(env: dict) -> list[str]:
         counts[stage] += 1
     parts = [f"in {n} {text}" for text, n in counts.most_common()]
     return [f"Learned-only{_learn_note(env)}: {len(failures)} of {learned['runs']} not "
-            "completed: "
+            "completed (the number of `learn` rounds was chosen after seeing an earlier "
+            "learn's result on these seeds, docs/tuning.md): "
             + "; ".join(parts) + " (the failures are listed in docs/results.md).", ""]
 
 
