@@ -196,7 +196,7 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                 f"{n} samples from " + ", ".join(
                     f"{count} {group}" for group, count in chosen.source["states"].items())
                 + " states" + _scene_words(controller, scene))
-            _sample_into(settings, controller, chosen, n, r, folder / "data" / key,
+            _sample_into(settings, controller, scene, chosen, n, r, folder / "data" / key,
                          config, row, progress)
             own_groups[name][str(folder / "data" / key)] = groups  # and its wider samples
         if _one_class(_datasets(out, name, r)):
@@ -204,7 +204,7 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                 f"perturbation (0.3 s, up to 250 N)")
             for scene, chosen, groups, n in plans:
                 key = start_key(name, scene)
-                _sample_into(settings, controller, chosen, n, r,
+                _sample_into(settings, controller, scene, chosen, n, r,
                              folder / "data" / f"{key}{WIDER}", wider_config(config), row,
                              progress)
             row["widened_rounds"] = row.get("widened_rounds", []) + [r]
@@ -231,19 +231,15 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                                  + result.get("search", {}).get("seconds", 0.0), 1))
 
 
-def _sample_into(settings: LearnSettings, controller, starts: StartSet, n: int, r: int,
-                 folder: pathlib.Path, config: SamplerConfig, row: dict, progress) -> None:
+def _sample_into(settings: LearnSettings, controller, scene: int, starts: StartSet, n: int,
+                 r: int, folder: pathlib.Path, config: SamplerConfig, row: dict,
+                 progress) -> None:
     from mjx_compose.app import sample_job
 
-    scene = controller.sample_scenes()[_scene_index(folder.name)]
     sample_job.run(settings.model, controller.name, n, settings.seed + r - 1, folder, config,
-                   progress=progress, starts=starts, scene=scene)
+                   progress=progress, starts=starts, scene=controller.sample_scenes()[scene])
     meta = json.loads((folder / "meta.json").read_text())
     row["sample_s"] = round(row["sample_s"] + meta.get("wall_s", 0.0), 1)  # when sampled
-
-
-def _scene_index(dataset_name: str) -> int:
-    return split_key(dataset_name.removesuffix(WIDER))[1]
 
 
 def _scene_words(controller, scene: int) -> str:
