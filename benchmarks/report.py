@@ -342,7 +342,8 @@ def _handover_caption(env: dict, chain: str) -> str:
     scenario = r.get("scenario", "push-recovery")
     unseen = ("no harvest or training used them; one of `learn`'s settings was chosen after "
               "seeing them, docs/tuning.md" if scenario == "push-recovery" else
-              "no harvest, training or tuning used them")
+              "no harvest or training used them; the number of `learn` rounds was chosen "
+              "after seeing stunts on them, docs/tuning.md")
     return (f"{r['runs']} {scenario} runs on seeds {r['seeds'][0]}-{r['seeds'][1]} ({unseen}), "
             f"a supervisor on {chain.split(':')[-1]} pre-conditions; the "
             f"states at every hand-over and 50/100/200 ms either side, each labelled by "
