@@ -287,16 +287,20 @@ def skeleton_getup_lines() -> list[str]:
         return []
     r = env["results"]
     parts = []
-    for scenario, lying in (("getup-prone", "face down"), ("getup-supine", "face up")):
+    for scenario, lying in (("getup-prone", "lying face down"), ("getup-supine", "lying face up"),
+                            ("getup-random", "lying where a fall left it")):
+        if scenario not in r:
+            continue
         b = r[scenario]
         took = b["seconds_to_balance"]
-        parts.append(f"lying {lying}, {_pct(b['balanced_fraction'])}% of {b['runs']} "
-                     f"(seeds {b['seeds'][0]}-{b['seeds'][1]})"
+        parts.append(f"{lying}, {_pct(b['balanced_fraction'])}% of {b['runs']} "
+                     f"(seeds {b['seeds'][0]}-{b['seeds'][1]}) within "
+                     f"{b.get('seconds', r.get('seconds')):g} s"
                      + (f", balanced after {took['median']:g} s (median; at most "
                         f"{took['max']:g} s)" if took else ""))
     return [f"The skeleton's get-up (`mjx-compose run --model skeleton --scenario getup-prone`"
-            f" or `getup-supine`; the seed turns the lying figure to face any way, seeds no "
-            f"tuning looked at), ended upright and balanced within {r['seconds']:g} s: "
+            f", `getup-supine` or `getup-random`; the seed turns the lying figure to face any "
+            f"way, seeds no tuning looked at) ended upright and balanced: "
             + "; ".join(parts) + "." + _skeleton_speed(r), ""]
 
 

@@ -1,6 +1,7 @@
 """The skeleton's get-up scenarios over many seeds: lying face down or face up at rest,
-facing the way the seed draws (`scenarios.lying_heading`); how often it ends upright and
-balanced within 10 s, and how long it takes; the supervisor's real-time factor, and the
+facing the way the seed draws (`scenarios.lying_heading`), within 10 s; and lying where a
+fall left it (`getup-random`: pushed over in a direction the seed draws, only `default`
+acting), within 15 s; how often it ends upright and balanced, and how long it takes; the supervisor's real-time factor, and the
 same work's physics alone in MuJoCo C (`mujoco.rollout`) as the peer. Writes
 benchmarks/results/skeleton_getup.json.
 
@@ -28,8 +29,9 @@ from mjx_compose.supervisor import Supervisor
 from supervisor import physics_peer
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "skeleton_getup.json"
-SECONDS, HOLD = 10.0, 0.5
-SCENARIOS = ("getup-prone", "getup-supine")
+HOLD = 0.5
+SECONDS = {"getup-prone": 10.0, "getup-supine": 10.0, "getup-random": 15.0}
+SCENARIOS = tuple(SECONDS)
 
 
 def bench(supervisor: Supervisor, model, scenario: str, seeds: list[int]) -> dict:
@@ -37,14 +39,14 @@ def bench(supervisor: Supervisor, model, scenario: str, seeds: list[int]) -> dic
     for seed in seeds:
         supervisor.reset(*start_state(model, scenario, seed))
         began = time.perf_counter()
-        balanced, at = run_until_balanced(supervisor, SECONDS, HOLD)
+        balanced, at = run_until_balanced(supervisor, SECONDS[scenario], HOLD)
         wall += time.perf_counter() - began
         sim += supervisor.data.time
         if balanced:
             times.append(at - HOLD)
         else:
             failures[str(seed)] = " > ".join(l["controller"] for l in supervisor.record.chain())
-    out = {"runs": len(seeds), "seeds": [seeds[0], seeds[-1]],
+    out = {"runs": len(seeds), "seeds": [seeds[0], seeds[-1]], "seconds": SECONDS[scenario],
            "balanced_fraction": round(len(times) / len(seeds), 3),
            "seconds_to_balance": ({"median": round(statistics.median(times), 2),
                                    "max": round(max(times), 2)} if times else None),
@@ -70,7 +72,7 @@ def main() -> None:
     supervisor.warm_up()
     compile_s = time.perf_counter() - began
     seeds = list(range(args.first_seed, args.first_seed + args.runs))
-    results = {"model": "skeleton", "seconds": SECONDS, "hold_s": HOLD,
+    results = {"model": "skeleton", "hold_s": HOLD,
                "compile_s": round(compile_s, 2),
                **{scenario: bench(supervisor, model, scenario, seeds) for scenario in SCENARIOS},
                # The first get-up from supine, its first 5 s (the roll, the push-up, the rise).

@@ -70,3 +70,15 @@ def test_the_seed_turns_a_lying_skeleton_and_the_planar_robot_keeps_facing_x(ske
     assert abs(headings[0]) < 1e-3 and len({round(h, 2) for h in headings}) == 3
     np.testing.assert_array_equal(start_state(planar, "getup-supine", 3)[0],
                                   poses.lying_state(planar, face_down=False)[0])
+
+
+def test_getup_random_starts_lying_still_where_a_fall_left_it(planar):
+    from mjx_compose.app.scenarios import start_state
+
+    qpos, qvel = start_state(planar, "getup-random", 5)
+    sensors = _sensors(planar, qpos)
+    assert float(sensors.pelvis_pos[2]) < 0.35  # down on the floor
+    assert np.linalg.norm(qvel) < 0.5  # and come to rest
+    again, _ = start_state(planar, "getup-random", 5)
+    np.testing.assert_array_equal(again, qpos)
+    assert not np.array_equal(start_state(planar, "getup-random", 6)[0], qpos)

@@ -7,6 +7,8 @@
   getup-prone    lying face down at rest (the skeleton facing a way the seed draws,
                  `lying_heading`);
   getup-supine   lying face up at rest (likewise);
+  getup-random   lying where a fall left it (`fallen_state`: pushed over from standing in
+                 a direction the seed draws, held only by `default`'s loose pose);
   sit-and-rise   standing and balanced in front of a chair (its seat's front edge
                  `chair_gap` m behind the ankles, `seat_height` m high); the user asks for
                  stand-to-sit at `SIT_COMMAND` s and for sit-to-crouch `SIT_SECONDS` later;
@@ -47,8 +49,8 @@ from mjx_compose.physics import turned
 from mjx_compose.scene import SEAT_HEIGHT, Box, Scene, chair, figure_clear_of, stairs
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
-SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "sit-and-rise", "walk", "plunge",
-             "stunt")
+SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "getup-random", "sit-and-rise",
+             "walk", "plunge", "stunt")
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
 SIT_COMMAND, SIT_SECONDS = 0.5, 4.0  # s
@@ -61,6 +63,8 @@ PLUNGE_STAIRS = (4, 0.15, 0.26)  # steps, rise m, top edge ahead of the ankles m
 STUNT_RANGES = {"seat_height": (0.40, 0.43), "chair_gap": (0.15, 0.25),
                 "stairs_distance": (2.0, 3.0), "stair_steps": (3, 5), "stair_rise": (0.12, 0.18)}
 STUNT_SECONDS = 35.0
+GETUP_RANDOM_SECONDS = 15.0
+FALL_PUSH_N, FALL_SETTLE_SECONDS = (300.0, 450.0), 4.0  # getup-random's fall
 PLUNGE_SECONDS = 12.0
 # The walk scenario's default length: the distance at this slow a pace, and time to stop.
 WALK_SLOWEST_PACE, WALK_STOP_SECONDS = 0.5, 5.0  # m/s, s
@@ -157,6 +161,8 @@ def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
         qpos, qvel = poses.standing_state(model)
     elif scenario in ("walk", "stunt"):
         qpos, qvel = swaying_state(model, seed)
+    elif scenario == "getup-random":
+        return fallen_state(model, seed)
     else:
         qpos, qvel = poses.lying_state(model, face_down=scenario == "getup-prone")
         if model.planar:
@@ -171,6 +177,21 @@ def lying_heading(seed: int) -> float:
     """The way a lying skeleton faces in a get-up scenario (rad): uniform, drawn from the
     seed (seed 0: along +x)."""
     return 0.0 if seed == 0 else float(np.random.default_rng([seed, 3]).uniform(-np.pi, np.pi))
+
+
+def fallen_state(model: Model, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lying in a pose a fall left: standing, pushed on the pelvis at `PUSH_START` for
+    `PUSH_DURATION` s with `FALL_PUSH_N` N toward a direction the seed draws (the planar
+    robot: forward or backward), only `default` acting, `FALL_SETTLE_SECONDS` s later."""
+    from controllers import make_controller, poses
+
+    rng = np.random.default_rng([seed, 4])
+    force = float(rng.uniform(*FALL_PUSH_N))
+    direction = float(rng.choice([0.0, 180.0]) if model.planar else rng.uniform(0.0, 360.0))
+    supervisor = Supervisor(model, [make_controller(model.name, "default")])
+    supervisor.reset(*poses.standing_state(model), record_window=1)
+    supervisor.run(FALL_SETTLE_SECONDS, pelvis_push(model, force, direction))
+    return supervisor.data.qpos.copy(), supervisor.data.qvel.copy()
 
 
 FEET_EXTENT = (-0.06, 0.21)  # m: heels to toes, the ankles at x = 0 (standing)
@@ -403,7 +424,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         raise UserError(f"--walk-distance must be a positive number, got {walk_distance}")
     if seconds is None:
         seconds = {"walk": walk_distance_seconds(walk_distance), "plunge": PLUNGE_SECONDS,
-                   "stunt": STUNT_SECONDS}.get(scenario, 10.0)
+                   "stunt": STUNT_SECONDS, "getup-random": GETUP_RANDOM_SECONDS
+                   }.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
     names = controller_names(model_name)
@@ -479,7 +501,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         "scene": [box._asdict() for box in scene.boxes],
         "layout": {k: v for k, v in layout._asdict().items() if v is not None},
         **({"lying_heading_deg": round(math.degrees(lying_heading(seed)), 1)}
-           if scenario.startswith("getup") and not model.planar else {}),
+           if scenario in ("getup-prone", "getup-supine") and not model.planar else {}),
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": round(push_start, 3) if pushed else None,
         "push_duration_s": push_duration if pushed else None,
