@@ -475,10 +475,12 @@ def results_page() -> str:
         out += ["## The skeleton's get-up", "", f"`{env.get('command')}` ({_machine(env)})", "",
                 *skeleton_getup_lines()]
         failures = [f"- {scenario}, seed {seed}: {chain}"
-                    for scenario in ("getup-prone", "getup-supine")
+                    for scenario in ("getup-prone", "getup-supine", "getup-random")
+                    if scenario in env["results"]
                     for seed, chain in env["results"][scenario]["failures"].items()]
         if failures:
-            out += ["Runs that did not end balanced:", "", *failures[:12], ""]
+            shown = "" if len(failures) <= 12 else f" (the first 12 of {len(failures)})"
+            out += [f"Runs that did not end balanced{shown}:", "", *failures[:12], ""]
     lines = repertoire_lines(readme=False)
     if lines:
         env = _read("repertoire")
