@@ -299,8 +299,9 @@ def skeleton_getup_lines() -> list[str]:
                      + (f", balanced after {took['median']:g} s (median; at most "
                         f"{took['max']:g} s)" if took else ""))
     return [f"The skeleton's get-up (`mjx-compose run --model skeleton --scenario getup-prone`"
-            f", `getup-supine` or `getup-random`; the seed turns the lying figure to face any "
-            f"way, seeds no tuning looked at) ended upright and balanced: "
+            f" or `getup-supine`, the seed turning the lying figure to face any way; "
+            f"`getup-random`, the seed drawing the push's direction; seeds no tuning looked "
+            f"at) ended upright and balanced: "
             + "; ".join(parts) + "." + _skeleton_speed(r), ""]
 
 
