@@ -1,9 +1,9 @@
 """The skeleton's get-up scenarios over many seeds: lying face down or face up at rest,
 facing the way the seed draws (`scenarios.lying_heading`), within 10 s; and lying where a
 fall left it (`getup-random`: pushed over in a direction the seed draws, only `default`
-acting), within 15 s; how often it ends upright and balanced, and how long it takes; the supervisor's real-time factor, and the
-same work's physics alone in MuJoCo C (`mujoco.rollout`) as the peer. Writes
-benchmarks/results/skeleton_getup.json.
+acting), within 15 s. How often it ends upright and balanced, and how long it takes; the
+supervisor's real-time factor, and the same work's physics alone in MuJoCo C
+(`mujoco.rollout`) as the peer. Writes benchmarks/results/skeleton_getup.json.
 
     python benchmarks/skeleton_getup.py [--runs 100] [--first-seed 9000]
 
