@@ -23,14 +23,14 @@ import envelope
 import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
 from controllers import make_controller
 from controllers.registry import controller_names
-from mjx_compose.app.scenarios import run_until_balanced, start_state
+from mjx_compose.app.scenarios import GETUP_RANDOM_SECONDS, run_until_balanced, start_state
 from mjx_compose.model import load_model
 from mjx_compose.supervisor import Supervisor
 from supervisor import physics_peer
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "skeleton_getup.json"
 HOLD = 0.5
-SECONDS = {"getup-prone": 10.0, "getup-supine": 10.0, "getup-random": 15.0}
+SECONDS = {"getup-prone": 10.0, "getup-supine": 10.0, "getup-random": GETUP_RANDOM_SECONDS}
 SCENARIOS = tuple(SECONDS)
 
 
