@@ -281,8 +281,11 @@ def label_noise_lines() -> list[str]:
             f"reaches 0.98 precision at a high recall.", ""]
 
 
-def skeleton_getup_lines() -> list[str]:
-    env = _read("skeleton_getup")
+FIGURES = {"skeleton": "The skeleton", "planar": "The planar robot"}
+
+
+def getup_lines(model: str) -> list[str]:
+    env = _read(f"getup_{model}")
     if env is None:
         return []
     r = env["results"]
@@ -298,21 +301,24 @@ def skeleton_getup_lines() -> list[str]:
                      f"{b.get('seconds', r.get('seconds')):g} s"
                      + (f", balanced after {took['median']:g} s (median; at most "
                         f"{took['max']:g} s)" if took else ""))
-    return [f"The skeleton's get-up (`mjx-compose run --model skeleton --scenario getup-prone`"
-            f" or `getup-supine`, the seed turning the lying figure to face any way; "
-            f"`getup-random`, the seed drawing the push's direction; seeds no tuning looked "
-            f"at) ended upright and balanced: "
-            + "; ".join(parts) + "." + _skeleton_speed(r), ""]
+    turned = (", the seed turning the lying figure to face any way" if model == "skeleton"
+              else "")
+    return [f"{FIGURES[model]}'s get-up (`mjx-compose run --model {model} --scenario "
+            f"getup-prone` or `getup-supine`{turned}; `getup-random`, the seed drawing the "
+            f"push's direction; seeds no tuning looked at) ended upright and balanced: "
+            + "; ".join(parts) + "." + _getup_speed(r, model), ""]
 
 
-def _skeleton_speed(r: dict) -> str:
+def _getup_speed(r: dict, model: str) -> str:
     peer = r.get("physics_peer")
     if peer is None:
         return ""
-    return (f" The supervisor ran the skeleton at {peer['supervisor_real_time_factor']:g} "
+    figure = "the skeleton" if model == "skeleton" else "the planar robot"
+    return (f" The supervisor ran {figure} at {peer['supervisor_real_time_factor']:g} "
             f"times real time, {peer['supervisor_over_mujoco_c']:g} of MuJoCo C stepping the "
-            f"same controls alone ({peer['mujoco_c_real_time_factor']:g} times real time; "
-            f"the paper: 5-9 times slower than real time).")
+            f"same controls alone ({peer['mujoco_c_real_time_factor']:g} times real time"
+            + ("; the paper: 5-9 times slower than real time)." if model == "skeleton"
+               else ")."))
 
 
 HANDOVER_HEAD = ["| controller | states (successes) | manual precision / recall "
@@ -405,7 +411,8 @@ def readme_block() -> str:
              "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning, "
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
-             *walk, *stunt, *repertoire_lines(readme=True), *skeleton_getup_lines(),
+             *walk, *stunt, *repertoire_lines(readme=True), *getup_lines("planar"),
+             *getup_lines("skeleton"),
              "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
              *SAMPLER_HEAD, *samp, "",
              "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
@@ -416,11 +423,28 @@ def readme_block() -> str:
              "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
              "runs/planar-learned`, `python benchmarks/label_noise.py --learned "
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
-             "`python benchmarks/repertoire.py`, `python benchmarks/skeleton_getup.py`, "
+             "`python benchmarks/repertoire.py`, `python benchmarks/getup.py --model planar` "
+             "and `--model skeleton`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
     return "\n".join(lines)
+
+
+def _getup_section(model: str) -> list[str]:
+    env = _read(f"getup_{model}")
+    if env is None:
+        return []
+    out = [f"## {FIGURES[model]}'s get-up", "", f"`{env.get('command')}` ({_machine(env)})", "",
+           *getup_lines(model)]
+    failures = [f"- {scenario}, seed {seed}: {chain}"
+                for scenario in ("getup-prone", "getup-supine", "getup-random")
+                if scenario in env["results"]
+                for seed, chain in env["results"][scenario]["failures"].items()]
+    if failures:
+        shown = "" if len(failures) <= 12 else f" (the first 12 of {len(failures)})"
+        out += [f"Runs that did not end balanced{shown}:", "", *failures[:12], ""]
+    return out
 
 
 def _largest_per_kernel(rows: list[str]) -> list[str]:
@@ -471,17 +495,8 @@ def results_page() -> str:
                     for f in env["results"][label]["failures"]]
         if failures:
             out += ["Stunts not completed:", "", *failures[:12], ""]
-    env = _read("skeleton_getup")
-    if env is not None:
-        out += ["## The skeleton's get-up", "", f"`{env.get('command')}` ({_machine(env)})", "",
-                *skeleton_getup_lines()]
-        failures = [f"- {scenario}, seed {seed}: {chain}"
-                    for scenario in ("getup-prone", "getup-supine", "getup-random")
-                    if scenario in env["results"]
-                    for seed, chain in env["results"][scenario]["failures"].items()]
-        if failures:
-            shown = "" if len(failures) <= 12 else f" (the first 12 of {len(failures)})"
-            out += [f"Runs that did not end balanced{shown}:", "", *failures[:12], ""]
+    for model in ("planar", "skeleton"):
+        out += _getup_section(model)
     lines = repertoire_lines(readme=False)
     if lines:
         env = _read("repertoire")

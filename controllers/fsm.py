@@ -75,8 +75,10 @@ class PoseFSM:
             g = g[:, None]
         return jnp.asarray(np.broadcast_to(g, self.poses.shape))
 
-    def init_memory(self, joint_angles) -> FSMMemory:
-        return FSMMemory(jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32),
+    def init_memory(self, joint_angles, phase=0) -> FSMMemory:
+        """Memory at the start of phase `phase` (an int or a traced int32: a controller
+        with more than one path through its poses picks where to begin)."""
+        return FSMMemory(jnp.asarray(phase, jnp.int32), jnp.zeros((), jnp.float32),
                          jnp.asarray(joint_angles, jnp.float32), jnp.zeros((), jnp.float32))
 
     def step(self, sensors, state, memory: FSMMemory, joint_angles, dt: float,

@@ -9,8 +9,9 @@ by a random search through this controller, run by the supervisor, from the knee
 states that prone-to-kneel and supine-to-kneel end in after push-recovery falls:
 `tools/tune_kneel_to_crouch.py`.)
 
-Pre-conditions: kneeling (`prone_to_kneel.kneeling`: a knee and a hand down, pelvis
-  0.4-0.7 m high and pitched 45-85 degrees forward, nearly at rest).
+Pre-conditions: kneeling (`prone_to_kneel.kneeling`: a knee and a hand down, head and
+  torso up, pelvis 0.4-0.7 m high and pitched 45-85 degrees forward, COM above 0.36 m,
+  nearly at rest).
 Post-conditions (`squatting`): both feet down, COM inside their support by 1 cm, no
   knee, pelvis or torso on the ground (hands may touch), pelvis between `min_squat_height`
   and 0.8 m, COM slower than `settled_speed` (a squat crouch-to-stand can rise from: one

@@ -1,14 +1,23 @@
 """`prone-to-kneel`: from lying face down, push up onto hands and knees.
 
-Phases: hands come under the shoulders with bent elbows; the arms push the chest up;
-hips and knees flex to draw the knees under the pelvis; then the kneeling pose is held.
+Two paths through the poses, chosen when it takes over:
+- hands ready (the shoulders flexed, or the elbows bent): hands come under the shoulders
+  with bent elbows; the arms push the chest up; hips and knees flex to draw the knees
+  under the pelvis; then the kneeling pose is held.
+- straight arms along the body (`arms_down_below_deg`, `elbows_straight_below_deg`), as a
+  limp fall leaves them, where the first path drives the hands into the floor and stalls:
+  the hips pike up, which lifts the chest and frees the arms; the knees gather under the
+  pelvis; the hands come under the shoulders; the arms push the chest up onto the knees;
+  then the kneeling pose is held.
 
 Pre-conditions: lying face down (pelvis facing within `max_face_angle_deg` of straight
   down), pelvis lower than `max_height`, nearly at rest (COM speed under `max_speed`).
-Post-conditions (`kneeling`): a knee and a hand on the ground, pelvis between 0.4 and
-  0.7 m, pelvis pitched forward between 45 and 85 degrees, COM slower than 0.1 m/s.
+Post-conditions (`kneeling`): a knee and a hand on the ground, head and torso off it,
+  pelvis between 0.4 and 0.7 m, pelvis pitched forward between 45 and 85 degrees, COM
+  higher than 0.36 m and slower than 0.1 m/s.
 Expected performance: the pelvis does not roll onto its back (facing stays downward of
-  horizontal) and the kneel is reached within `time_limit` seconds.
+  horizontal) and the kneel is reached within `time_limit` seconds (`pike_time_limit` on
+  the pike path).
 Nominal state: lying prone at rest, hands near the shoulders (`poses.lying_state`).
 """
 
@@ -31,6 +40,12 @@ class ProneToKneelConfig:
     max_height: float = 0.35  # m, pelvis
     max_speed: float = 0.3
     time_limit: float = 4.0
+    pike_time_limit: float = 5.5  # s: the pike path reaches the kneel in about 4.7
+    # The pike path is for straight arms along the body (a limp fall: shoulders about -3,
+    # elbows about 20 degrees); bent elbows (after `fall`: about 120) put the hands by the
+    # shoulders already.
+    arms_down_below_deg: float = 20.0  # mean shoulder flexion
+    elbows_straight_below_deg: float = 60.0  # mean elbow flexion
 
 
 def default_config() -> ProneToKneelConfig:
@@ -47,13 +62,21 @@ def lying_margin(sensors, face_down: bool, max_face_angle_deg: float, max_height
                     (max_speed - horizontal(sensors.com_vel)) / max_speed)
 
 
+# m: the chest up (0.49 at `poses.kneel_state`; 0.32 in the pike path's early kneel, the
+# chest low on bent arms). 0.42 cut off kneel-to-crouch's retries from lower kneels.
+KNEEL_MIN_COM_HEIGHT = 0.36
+
+
 def kneeling(sensors) -> jnp.ndarray:
-    """On hands and knees, slow: the kneel that kneel-to-crouch starts from (sensors in
-    the heading frame, `heading_frame`)."""
+    """On hands and knees with the head and chest up, slow: the kneel that kneel-to-crouch
+    starts from (sensors in the heading frame, `heading_frame`). The pike path passes
+    through kneels with the head down and then with the chest low on bent arms; from
+    either kneel-to-crouch topples at once."""
     c = sensors.contacts
     pitch_ok = (sensors.up[0] > np.sin(np.deg2rad(45))) & (sensors.up[2] > np.cos(np.deg2rad(85)))
     h = sensors.pelvis_pos[2]
-    return ((c.knee_l | c.knee_r) & (c.hand_l | c.hand_r) & pitch_ok & (h > 0.4) & (h < 0.7)
+    return ((c.knee_l | c.knee_r) & (c.hand_l | c.hand_r) & ~c.head & ~c.torso & pitch_ok
+            & (h > 0.4) & (h < 0.7) & (sensors.com_pos[2] > KNEEL_MIN_COM_HEIGHT)
             & (jnp.linalg.norm(sensors.com_vel) < 0.1))
 
 
@@ -61,6 +84,7 @@ class ProneToKneel(PoseController):
     name = "prone-to-kneel"
     priority = 2.5  # below kneel-to-crouch, which takes the kneel it holds
     sustains = True  # holds the kneel until kneel-to-crouch bids
+    time_limit = 6.0  # s alone (sampled): the pike path needs longer than the sampler's 4
 
     @staticmethod
     def default_config():
@@ -74,10 +98,33 @@ class ProneToKneel(PoseController):
         knees = model.pose({"shoulder": 23, "elbow": 79, "waist": 48, "hip": -111, "knee": 96,
                             "ankle": 45})
         kneel = poses.kneel_pose(model)
+        # Found by a (1+1) search over these angles and timings (MuJoCo C, from 20 prone
+        # states left by limp falls; docs/tuning.md).
+        pike = model.pose({"hip": -74, "knee": 4, "ankle": 27, "shoulder": 111, "elbow": 66,
+                           "waist": 88})
+        gather = model.pose({"hip": -95, "knee": 157, "ankle": -26, "shoulder": 87,
+                             "elbow": 7, "waist": 61})
+        hands_under = model.pose({"hip": -71, "knee": 153, "ankle": 36, "shoulder": 26,
+                                  "elbow": 95, "waist": 24})
+        push_onto_knees = model.pose({"hip": -87, "knee": 165, "ankle": -33, "shoulder": 86,
+                                      "elbow": 15, "waist": 5})
         kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
         kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
-        self.fsm = PoseFSM([hands, push, knees, kneel], kp, kd, [0.4, 0.6, 0.8, 10.0],
-                           blend=[0.3, 0.5, 0.6, 0.3])
+        self.fsm = PoseFSM(
+            [hands, push, knees, kneel, pike, gather, hands_under, push_onto_knees, kneel],
+            kp, kd, [0.4, 0.6, 0.8, np.inf, 0.52, 0.87, 1.45, 1.08, 10.0],
+            blend=[0.3, 0.5, 0.6, 0.3, 0.1, 0.63, 0.11, 0.59, 0.4])
+        self.pike_phase = 4  # the first pose of the pike path
+        self._shoulders = np.asarray(model.flexion_indices("shoulder"))
+        self._elbows = np.asarray(model.flexion_indices("elbow"))
+
+    def init_memory(self, joint_angles=None):
+        if joint_angles is None:
+            joint_angles = jnp.zeros(self.model.nu, jnp.float32)
+        angles = jnp.rad2deg(jnp.asarray(joint_angles))
+        arms_down = ((jnp.mean(angles[self._shoulders]) < self.config.arms_down_below_deg)
+                     & (jnp.mean(angles[self._elbows]) < self.config.elbows_straight_below_deg))
+        return self.fsm.init_memory(joint_angles, jnp.where(arms_down, self.pike_phase, 0))
 
     def pre(self, sensors, state):
         c = self.config
@@ -87,7 +134,9 @@ class ProneToKneel(PoseController):
         return kneeling(heading_frame(self.model, sensors))
 
     def expected(self, sensors, state, memory):
-        return (sensors.facing[2] < 0.2) & (memory.elapsed < self.config.time_limit)
+        c = self.config
+        limit = jnp.where(memory.phase >= self.pike_phase, c.pike_time_limit, c.time_limit)
+        return (sensors.facing[2] < 0.2) & (memory.elapsed < limit)
 
     def nominal_state(self, model=None):
         return poses.lying_state(model or self.model, face_down=True)

@@ -317,6 +317,32 @@ def test_the_automatic_chain_gets_up_from_prone(planar, repertoire, tmp_path):
     assert "/bids/margin/balance rows=4000" in summary.replace("  ", " ")
 
 
+@pytest.mark.parametrize("seed", [9100, 9101])
+def test_face_down_with_the_arms_along_the_body_it_takes_the_pike_path_and_gets_up(
+        planar, repertoire, seed):
+    """Where a limp fall leaves the figure (`getup-random`; seeds no tuning looked at):
+    prone-to-kneel's first path would drive the hands into the floor, so it starts on
+    its pike path, and the kneel it reaches is one kneel-to-crouch rises from."""
+    from mjx_compose.app.scenarios import fallen_state, run_until_balanced
+
+    qpos, qvel = fallen_state(planar, seed)
+    prone_to_kneel = make_controller(planar, "prone-to-kneel")
+    angles = jnp.asarray(qpos[planar.actuated_qpos], jnp.float32)
+    assert int(prone_to_kneel.init_memory(angles).phase) == prone_to_kneel.pike_phase
+    repertoire.reset(qpos, qvel)
+    balanced, _ = run_until_balanced(repertoire, 12.0, 0.5)
+    chain = [link["controller"] for link in repertoire.record.chain()]
+    assert balanced, chain
+    assert chain[:4] == ["prone-to-kneel", "kneel-to-crouch", "crouch-to-stand", "balance"]
+
+
+def test_lying_with_the_hands_by_the_shoulders_prone_to_kneel_takes_its_first_path(planar):
+    prone_to_kneel = make_controller(planar, "prone-to-kneel")
+    qpos, _ = prone_to_kneel.nominal_state(planar)
+    angles = jnp.asarray(qpos[planar.actuated_qpos], jnp.float32)
+    assert int(prone_to_kneel.init_memory(angles).phase) == 0
+
+
 def test_a_medium_push_is_caught_by_a_protective_step(planar, repertoire):
     from mjx_compose.app.scenarios import pelvis_push, ended_balanced
 

@@ -1,15 +1,14 @@
-"""The skeleton's get-up scenarios over many seeds: lying face down or face up at rest,
-facing the way the seed draws (`scenarios.lying_heading`), within 10 s; and lying where a
-fall left it (`getup-random`: pushed over in a direction the seed draws, only `default`
-acting), within 15 s. How often it ends upright and balanced, and how long it takes; the
-supervisor's real-time factor, and the same work's physics alone in MuJoCo C
-(`mujoco.rollout`) as the peer. Writes benchmarks/results/skeleton_getup.json.
+"""A figure's get-up scenarios over many seeds: lying face down or face up at rest (the
+skeleton facing the way the seed draws, `scenarios.lying_heading`), within 10 s; and lying
+where a fall left it (`getup-random`: pushed over in a direction the seed draws, only
+`default` acting), within 15 s. How often it ends upright and balanced, and how long it
+takes; the supervisor's real-time factor, and the same work's physics alone in MuJoCo C
+(`mujoco.rollout`) as the peer. Writes benchmarks/results/getup_<model>.json.
 
-    python benchmarks/skeleton_getup.py [--runs 100] [--first-seed 9000]
+    python benchmarks/getup.py [--model skeleton|planar] [--runs 100] [--first-seed 9000]
 
-Seeds: the get-up's settings were chosen on the starts of docs/tuning.md (seeds 0-19 of a
-script of its own, and 1 rad in the tests); the default seeds 9000-9099 draw headings no
-tuning looked at.
+Seeds: the get-up's settings were chosen on the starts of docs/tuning.md; the default
+seeds 9000-9099 draw headings and falls no tuning looked at.
 """
 
 from __future__ import annotations
@@ -22,16 +21,21 @@ import time
 import envelope
 import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
 from controllers import make_controller
-from controllers.registry import controller_names
+from controllers.registry import automatic_names
 from mjx_compose.app.scenarios import GETUP_RANDOM_SECONDS, run_until_balanced, start_state
 from mjx_compose.model import load_model
 from mjx_compose.supervisor import Supervisor
 from supervisor import physics_peer
 
-RESULTS = pathlib.Path(__file__).parent / "results" / "skeleton_getup.json"
+RESULTS = pathlib.Path(__file__).parent / "results"
 HOLD = 0.5
 SECONDS = {"getup-prone": 10.0, "getup-supine": 10.0, "getup-random": GETUP_RANDOM_SECONDS}
 SCENARIOS = tuple(SECONDS)
+
+
+def scenarios(model) -> tuple[str, ...]:
+    """The planar robot's lying starts are the same for every seed; its falls are not."""
+    return SCENARIOS if not model.planar else ("getup-random",)
 
 
 def bench(supervisor: Supervisor, model, scenario: str, seeds: list[int]) -> dict:
@@ -60,21 +64,24 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=100)
     parser.add_argument("--first-seed", type=int, default=9000)
-    parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    parser.add_argument("--model", choices=("skeleton", "planar"), default="skeleton")
+    parser.add_argument("--out", type=pathlib.Path, default=None,
+                        help="default: benchmarks/results/getup_<model>.json")
     args = parser.parse_args()
     if args.runs < 1 or args.first_seed < 1:
         parser.error("--runs and --first-seed must be positive (seed 0 lies along +x)")
-    model = load_model("skeleton")
+    model = load_model(args.model)
     supervisor = Supervisor(model, [make_controller(model, n)
-                                    for n in controller_names("skeleton")])
-    supervisor.reset(*start_state(model, SCENARIOS[0], args.first_seed))
+                                    for n in automatic_names(args.model)])
+    supervisor.reset(*start_state(model, "getup-random", args.first_seed))
     began = time.perf_counter()
     supervisor.warm_up()
     compile_s = time.perf_counter() - began
     seeds = list(range(args.first_seed, args.first_seed + args.runs))
-    results = {"model": "skeleton", "hold_s": HOLD,
+    results = {"model": args.model, "hold_s": HOLD,
                "compile_s": round(compile_s, 2),
-               **{scenario: bench(supervisor, model, scenario, seeds) for scenario in SCENARIOS},
+               **{scenario: bench(supervisor, model, scenario, seeds)
+                  for scenario in scenarios(model)},
                # The first get-up from supine, its first 5 s (the roll, the push-up, the rise).
                "physics_peer": physics_peer(supervisor, model, 5.0,
                                             start_state(model, "getup-supine", args.first_seed))}
@@ -82,7 +89,7 @@ def main() -> None:
     print(f"MuJoCo C alone: real-time factor {peer['mujoco_c_real_time_factor']}; the "
           f"supervisor {peer['supervisor_real_time_factor']} "
           f"({peer['supervisor_over_mujoco_c']} of C)")
-    envelope.write(args.out, "skeleton_getup", results)
+    envelope.write(args.out or RESULTS / f"getup_{args.model}.json", "getup", results)
 
 
 if __name__ == "__main__":

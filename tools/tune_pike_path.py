@@ -1,0 +1,186 @@
+"""Tune prone-to-kneel's pike path (its second way up, for a figure lying face down with the
+arms along the body), the way its poses were found.
+
+The starts are where limp falls leave the planar robot (`scenarios.fallen_state`, seeds of
+`--seeds`). A candidate's four poses (pike, gather, hands under, push onto the knees; then
+`poses.kneel_pose`) are played in MuJoCo C with the controller's PD servos and the joint
+limit springs until the figure is `kneeling` (exactly the test kneel-to-crouch bids on) or
+`--seconds` pass; from that state the supervisor (every automatic planar controller, manual
+pre-conditions) runs 9 s, and the start counts when it goes kneel-to-crouch ->
+crouch-to-stand -> balance and ends balanced. The score is the count, then a shaping term
+(how near the kneel came, and how close the kneel handed over was to `poses.kneel_pose`).
+Playing the poses outside JAX lets one compiled supervisor per worker serve every
+candidate.
+
+    python tools/tune_pike_path.py search --seeds 100:120 --iterations 300 --out pike.json
+    python tools/tune_pike_path.py score --seeds 120:160 --config pike.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+
+import numpy as np
+from random_search import one_plus_one
+
+JOINTS = ("hip", "knee", "ankle", "shoulder", "elbow", "waist")
+RANGE_DEG = {"hip": (-165, 45), "knee": (0, 165), "ankle": (-45, 50),
+             "shoulder": (-80, 160), "elbow": (0, 120), "waist": (-45, 90)}
+PHASES = ("pike", "gather", "hands", "push")
+CHAIN = ["kneel-to-crouch", "crouch-to-stand", "balance"]
+_WORKER: dict = {}
+# The controller's pike path (degrees, seconds), where a search starts by default.
+START = {"pike": [-74, 4, 27, 111, 66, 88], "pike_s": 0.52, "pike_blend": 0.1,
+         "gather": [-95, 157, -26, 87, 7, 61], "gather_s": 0.87, "gather_blend": 0.63,
+         "hands": [-71, 153, 36, 26, 95, 24], "hands_s": 1.45, "hands_blend": 0.11,
+         "push": [-87, 165, -33, 86, 15, 5], "push_s": 1.08, "push_blend": 0.59}
+
+
+def _init(seconds: float) -> None:
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+
+    import mjx_compose  # noqa: F401  (JAX set-up)
+    from controllers import make_controller, poses
+    from controllers.prone_to_kneel import kneeling
+    from controllers.registry import automatic_names
+    from mjx_compose import sensors as sensing
+    from mjx_compose.model import load_model
+    from mjx_compose.supervisor import Supervisor
+
+    model = load_model("planar")
+    zero = jnp.zeros(3, jnp.float32)
+    _WORKER.update(
+        model=model, mujoco=mujoco, poses=poses, seconds=seconds,
+        supervisor=Supervisor(model, [make_controller(model, n)
+                                      for n in automatic_names("planar")]),
+        kneeling=jax.jit(lambda sd: kneeling(sensing.heading_frame(
+            model, sensing.from_sensordata(model, sd, zero, zero)))),
+        geoms={name: mujoco.mj_name2id(model.mj_model, mujoco.mjtObj.mjOBJ_GEOM, name)
+               for name in ("knee_l_c", "knee_r_c", "hand_l_c", "hand_r_c", "head_c",
+                            "torso_c")})
+
+
+def _near_kneel(data) -> float:
+    """How near the kneel the figure is, -1 to 1 (a mean of clipped terms: a gradient)."""
+    model, g = _WORKER["model"], _WORKER["geoms"]
+    touching = {data.contact[i].geom1 for i in range(data.ncon)} | \
+               {data.contact[i].geom2 for i in range(data.ncon)}
+    up = data.xmat[model.pelvis_body].reshape(3, 3)[:, 2]
+    pitch, h = np.rad2deg(np.arctan2(up[0], up[2])), data.xpos[model.pelvis_body][2]
+    sign = lambda ok: 1.0 if ok else -1.0  # noqa: E731
+    terms = [(h - 0.4) / 0.1, (0.7 - h) / 0.1, (data.subtree_com[1][2] - 0.42) / 0.05,
+             (pitch - 45) / 20, (85 - pitch) / 20,
+             sign({g["knee_l_c"], g["knee_r_c"]} & touching),
+             sign({g["hand_l_c"], g["hand_r_c"]} & touching),
+             sign(not {g["head_c"], g["torso_c"]} & touching)]
+    return float(np.mean(np.clip(terms, -1, 1)))
+
+
+def play(config: dict, start) -> tuple[bool, float]:
+    """(the chain got up, the shaped value) for one start."""
+    from mjx_compose.app.scenarios import run_until_balanced
+
+    model, mujoco, poses = _WORKER["model"], _WORKER["mujoco"], _WORKER["poses"]
+    mj = model.mj_model
+    phases = [(model.pose(dict(zip(JOINTS, config[n]))), config[n + "_s"],
+               config[n + "_blend"]) for n in PHASES] + [(poses.kneel_pose(model), np.inf, 0.4)]
+    kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
+    kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
+    lo, hi = model.joint_range[:, 0], model.joint_range[:, 1]
+    data = mujoco.MjData(mj)
+    data.qpos[:], data.qvel[:] = start
+    mujoco.mj_forward(mj, data)
+    k, phase_time, begin, nearest = 0, 0.0, data.qpos[model.actuated_qpos].copy(), -1.0
+    for step in range(int(_WORKER["seconds"] / model.dt)):
+        pose, duration, blend = phases[k]
+        target = begin + min(phase_time / blend, 1.0) * (pose - begin)
+        q, qd = data.qpos[model.actuated_qpos], data.qvel[model.actuated_dofs]
+        data.ctrl[:] = np.clip(kp * (target - q) - kd * qd, -model.torque_limit,
+                               model.torque_limit)
+        below = np.clip(lo - q, 0, np.deg2rad(4.5))
+        above = np.clip(q - hi, 0, np.deg2rad(4.5))
+        spring = lambda v: 10.0 * np.expm1(np.rad2deg(v))  # noqa: E731 (physics.py's)
+        data.qfrc_applied[:] = 0
+        data.qfrc_applied[model.actuated_dofs] = (spring(below) - spring(above)
+                                                  - np.where((q < lo) | (q > hi), 2.0 * qd, 0))
+        mujoco.mj_step(mj, data)
+        phase_time += model.dt
+        if phase_time >= duration and k < len(phases) - 1:
+            k, phase_time, begin = k + 1, 0.0, data.qpos[model.actuated_qpos].copy()
+        mujoco.mj_forward(mj, data)
+        if step % 10 == 0:
+            nearest = max(nearest, _near_kneel(data))
+        if step > 10 and bool(_WORKER["kneeling"](data.sensordata.astype(np.float32))):
+            break
+    else:
+        return False, (nearest + 1) / 2
+    kneel = data.qpos[model.actuated_qpos].copy()
+    supervisor = _WORKER["supervisor"]
+    supervisor.reset(data.qpos.copy(), data.qvel.copy())
+    balanced, _ = run_until_balanced(supervisor, 9.0, 0.5)
+    chain = [link["controller"] for link in supervisor.record.chain()]
+    if balanced and chain[:3] == CHAIN:
+        return True, 3.0
+    error = np.mean(np.abs(np.rad2deg(kneel - poses.kneel_pose(model))))
+    return False, 2.0 + float(np.exp(-error / 30.0))
+
+
+def _play(args):
+    return play(*args)
+
+
+def fallen_starts(seeds: range) -> list:
+    import mjx_compose  # noqa: F401
+    from mjx_compose.app.scenarios import fallen_state
+    from mjx_compose.model import load_model
+
+    model = load_model("planar")
+    return [fallen_state(model, s) for s in seeds]
+
+
+def perturb(config: dict, rng, scale: float) -> dict:
+    c = json.loads(json.dumps(config))
+    for name in PHASES:
+        c[name] = [float(np.clip(v + rng.normal(0, 12 * scale), *RANGE_DEG[j]))
+                   if rng.random() < 0.5 else v for v, j in zip(c[name], JOINTS)]
+        c[name + "_s"] = float(np.clip(c[name + "_s"] + rng.normal(0, 0.1 * scale), 0.2, 1.5))
+        c[name + "_blend"] = float(np.clip(c[name + "_blend"] + rng.normal(0, 0.08 * scale),
+                                           0.1, min(c[name + "_s"], 1.0)))
+    return c
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("mode", choices=("search", "score"))
+    parser.add_argument("--seeds", default="100:120", help="fallen_state seeds, A:B")
+    parser.add_argument("--config", help="a search's JSON (default: the controller's path)")
+    parser.add_argument("--iterations", type=int, default=300)
+    parser.add_argument("--seconds", type=float, default=5.0, help="to reach the kneel")
+    parser.add_argument("--seed", type=int, default=4)
+    parser.add_argument("--out", default="pike.json")
+    args = parser.parse_args()
+    a, b = map(int, args.seeds.split(":"))
+    starts = fallen_starts(range(a, b))
+    config = json.loads(json.dumps(START))
+    if args.config:
+        loaded = json.load(open(args.config))
+        config = loaded.get("config", loaded)
+    pool = multiprocessing.get_context("spawn").Pool(2, _init, (args.seconds,))
+
+    def evaluate(c):
+        results = pool.map(_play, [(c, s) for s in starts])
+        return sum(ok for ok, _ in results), -float(np.mean([v for _, v in results]))
+
+    if args.mode == "score":
+        print(f"seeds {args.seeds}: {evaluate(config)[0]} of {len(starts)} got up")
+        return
+    one_plus_one(evaluate, perturb, config, args.iterations, np.random.default_rng(args.seed),
+                 args.out, {"seeds": args.seeds})
+
+
+if __name__ == "__main__":
+    main()
