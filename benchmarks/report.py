@@ -301,11 +301,11 @@ def getup_lines(model: str) -> list[str]:
                      f"{b.get('seconds', r.get('seconds')):g} s"
                      + (f", balanced after {took['median']:g} s (median; at most "
                         f"{took['max']:g} s)" if took else ""))
-    turned = (", the seed turning the lying figure to face any way" if model == "skeleton"
-              else "")
-    return [f"{FIGURES[model]}'s get-up (`mjx-compose run --model {model} --scenario "
-            f"getup-prone` or `getup-supine`{turned}; `getup-random`, the seed drawing the "
-            f"push's direction; seeds no tuning looked at) ended upright and balanced: "
+    lying = ("`getup-prone` or `getup-supine`, the seed turning the lying figure to face any "
+             "way; " if model == "skeleton" else "")
+    return [f"{FIGURES[model]}'s get-up (`mjx-compose run --model {model} --scenario S`: "
+            f"{lying}`getup-random`, the seed drawing the push's direction; seeds no tuning "
+            f"looked at) ended upright and balanced: "
             + "; ".join(parts) + "." + _getup_speed(r, model), ""]
 
 
