@@ -301,11 +301,12 @@ def getup_lines(model: str) -> list[str]:
                      f"{b.get('seconds', r.get('seconds')):g} s"
                      + (f", balanced after {took['median']:g} s (median; at most "
                         f"{took['max']:g} s)" if took else ""))
-    lying = ("`getup-prone` or `getup-supine`, the seed turning the lying figure to face any "
-             "way; " if model == "skeleton" else "")
-    return [f"{FIGURES[model]}'s get-up (`mjx-compose run --model {model} --scenario S`: "
-            f"{lying}`getup-random`, the seed drawing the push's direction; seeds no tuning "
-            f"looked at) ended upright and balanced: "
+    run = f"mjx-compose run --model {model} --scenario"
+    scenarios = (f"`{run} getup-prone` or `getup-supine`, the seed turning the lying figure "
+                 f"to face any way; `getup-random`" if model == "skeleton"
+                 else f"`{run} getup-random`")
+    return [f"{FIGURES[model]}'s get-up ({scenarios}, the seed drawing the push's direction; "
+            f"seeds no tuning looked at) ended upright and balanced: "
             + "; ".join(parts) + "." + _getup_speed(r, model), ""]
 
 
