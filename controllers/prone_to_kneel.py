@@ -46,6 +46,19 @@ class ProneToKneelConfig:
     # shoulders already.
     arms_down_below_deg: float = 20.0  # mean shoulder flexion
     elbows_straight_below_deg: float = 60.0  # mean elbow flexion
+    # The pike path's poses (degrees, in POSE_JOINTS order) and timings, found by a (1+1)
+    # search (MuJoCo C, from 20 prone states left by limp falls; `tools/tune_pike_path.py`,
+    # docs/tuning.md); the kneeling pose follows and is held.
+    pike: tuple = (-74, 4, 27, 111, 66, 88)
+    gather: tuple = (-95, 157, -26, 87, 7, 61)
+    hands_under: tuple = (-71, 153, 36, 26, 95, 24)
+    push_onto_knees: tuple = (-87, 165, -33, 86, 15, 5)
+    pike_durations: tuple = (0.52, 0.87, 1.45, 1.08)  # s in each
+    pike_blends: tuple = (0.1, 0.63, 0.11, 0.59, 0.4)  # s to blend into each, and the kneel
+
+
+PIKE_POSES = ("pike", "gather", "hands_under", "push_onto_knees")
+POSE_JOINTS = ("hip", "knee", "ankle", "shoulder", "elbow", "waist")
 
 
 def default_config() -> ProneToKneelConfig:
@@ -98,22 +111,13 @@ class ProneToKneel(PoseController):
         knees = model.pose({"shoulder": 23, "elbow": 79, "waist": 48, "hip": -111, "knee": 96,
                             "ankle": 45})
         kneel = poses.kneel_pose(model)
-        # Found by a (1+1) search over these angles and timings (MuJoCo C, from 20 prone
-        # states left by limp falls; docs/tuning.md).
-        pike = model.pose({"hip": -74, "knee": 4, "ankle": 27, "shoulder": 111, "elbow": 66,
-                           "waist": 88})
-        gather = model.pose({"hip": -95, "knee": 157, "ankle": -26, "shoulder": 87,
-                             "elbow": 7, "waist": 61})
-        hands_under = model.pose({"hip": -71, "knee": 153, "ankle": 36, "shoulder": 26,
-                                  "elbow": 95, "waist": 24})
-        push_onto_knees = model.pose({"hip": -87, "knee": 165, "ankle": -33, "shoulder": 86,
-                                      "elbow": 15, "waist": 5})
+        c = self.config
+        pike_path = [model.pose(dict(zip(POSE_JOINTS, getattr(c, n)))) for n in PIKE_POSES]
         kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
         kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
-        self.fsm = PoseFSM(
-            [hands, push, knees, kneel, pike, gather, hands_under, push_onto_knees, kneel],
-            kp, kd, [0.4, 0.6, 0.8, np.inf, 0.52, 0.87, 1.45, 1.08, 10.0],
-            blend=[0.3, 0.5, 0.6, 0.3, 0.1, 0.63, 0.11, 0.59, 0.4])
+        self.fsm = PoseFSM([hands, push, knees, kneel, *pike_path, kneel], kp, kd,
+                           [0.4, 0.6, 0.8, np.inf, *c.pike_durations, 10.0],
+                           blend=[0.3, 0.5, 0.6, 0.3, *c.pike_blends])
         self.pike_phase = 4  # the first pose of the pike path
         self._shoulders = np.asarray(model.flexion_indices("shoulder"))
         self._elbows = np.asarray(model.flexion_indices("elbow"))

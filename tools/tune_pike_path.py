@@ -25,17 +25,21 @@ import multiprocessing
 import numpy as np
 from random_search import one_plus_one
 
-JOINTS = ("hip", "knee", "ankle", "shoulder", "elbow", "waist")
 RANGE_DEG = {"hip": (-165, 45), "knee": (0, 165), "ankle": (-45, 50),
              "shoulder": (-80, 160), "elbow": (0, 120), "waist": (-45, 90)}
-PHASES = ("pike", "gather", "hands", "push")
 CHAIN = ["kneel-to-crouch", "crouch-to-stand", "balance"]
 _WORKER: dict = {}
-# The controller's pike path (degrees, seconds), where a search starts by default.
-START = {"pike": [-74, 4, 27, 111, 66, 88], "pike_s": 0.52, "pike_blend": 0.1,
-         "gather": [-95, 157, -26, 87, 7, 61], "gather_s": 0.87, "gather_blend": 0.63,
-         "hands": [-71, 153, 36, 26, 95, 24], "hands_s": 1.45, "hands_blend": 0.11,
-         "push": [-87, 165, -33, 86, 15, 5], "push_s": 1.08, "push_blend": 0.59}
+
+
+def current_config() -> dict:
+    """The controller's pike path (`ProneToKneelConfig`) as a search config."""
+    from controllers.prone_to_kneel import PIKE_POSES, default_config
+
+    c = default_config()
+    out = {}
+    for name, seconds, blend in zip(PIKE_POSES, c.pike_durations, c.pike_blends):
+        out.update({name: list(getattr(c, name)), name + "_s": seconds, name + "_blend": blend})
+    return out
 
 
 def _init(seconds: float) -> None:
@@ -45,7 +49,8 @@ def _init(seconds: float) -> None:
 
     import mjx_compose  # noqa: F401  (JAX set-up)
     from controllers import make_controller, poses
-    from controllers.prone_to_kneel import kneeling
+    from controllers.prone_to_kneel import (KNEEL_MIN_COM_HEIGHT, PIKE_POSES, POSE_JOINTS,
+                                            kneeling)
     from controllers.registry import automatic_names
     from mjx_compose import sensors as sensing
     from mjx_compose.model import load_model
@@ -55,6 +60,7 @@ def _init(seconds: float) -> None:
     zero = jnp.zeros(3, jnp.float32)
     _WORKER.update(
         model=model, mujoco=mujoco, poses=poses, seconds=seconds,
+        com_height=KNEEL_MIN_COM_HEIGHT, pose_names=PIKE_POSES, joints=POSE_JOINTS,
         supervisor=Supervisor(model, [make_controller(model, n)
                                       for n in automatic_names("planar")]),
         kneeling=jax.jit(lambda sd: kneeling(sensing.heading_frame(
@@ -72,7 +78,8 @@ def _near_kneel(data) -> float:
     up = data.xmat[model.pelvis_body].reshape(3, 3)[:, 2]
     pitch, h = np.rad2deg(np.arctan2(up[0], up[2])), data.xpos[model.pelvis_body][2]
     sign = lambda ok: 1.0 if ok else -1.0  # noqa: E731
-    terms = [(h - 0.4) / 0.1, (0.7 - h) / 0.1, (data.subtree_com[1][2] - 0.42) / 0.05,
+    com_up = (data.subtree_com[1][2] - _WORKER["com_height"]) / 0.05
+    terms = [(h - 0.4) / 0.1, (0.7 - h) / 0.1, com_up,
              (pitch - 45) / 20, (85 - pitch) / 20,
              sign({g["knee_l_c"], g["knee_r_c"]} & touching),
              sign({g["hand_l_c"], g["hand_r_c"]} & touching),
@@ -86,8 +93,9 @@ def play(config: dict, start) -> tuple[bool, float]:
 
     model, mujoco, poses = _WORKER["model"], _WORKER["mujoco"], _WORKER["poses"]
     mj = model.mj_model
-    phases = [(model.pose(dict(zip(JOINTS, config[n]))), config[n + "_s"],
-               config[n + "_blend"]) for n in PHASES] + [(poses.kneel_pose(model), np.inf, 0.4)]
+    phases = [(model.pose(dict(zip(_WORKER["joints"], config[n]))), config[n + "_s"],
+               config[n + "_blend"]) for n in _WORKER["pose_names"]]
+    phases.append((poses.kneel_pose(model), np.inf, 0.4))
     kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
     kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
     lo, hi = model.joint_range[:, 0], model.joint_range[:, 1]
@@ -143,10 +151,12 @@ def fallen_starts(seeds: range) -> list:
 
 
 def perturb(config: dict, rng, scale: float) -> dict:
+    from controllers.prone_to_kneel import PIKE_POSES, POSE_JOINTS
+
     c = json.loads(json.dumps(config))
-    for name in PHASES:
+    for name in PIKE_POSES:
         c[name] = [float(np.clip(v + rng.normal(0, 12 * scale), *RANGE_DEG[j]))
-                   if rng.random() < 0.5 else v for v, j in zip(c[name], JOINTS)]
+                   if rng.random() < 0.5 else v for v, j in zip(c[name], POSE_JOINTS)]
         c[name + "_s"] = float(np.clip(c[name + "_s"] + rng.normal(0, 0.1 * scale), 0.2, 1.5))
         c[name + "_blend"] = float(np.clip(c[name + "_blend"] + rng.normal(0, 0.08 * scale),
                                            0.1, min(c[name + "_s"], 1.0)))
@@ -165,7 +175,7 @@ def main() -> None:
     args = parser.parse_args()
     a, b = map(int, args.seeds.split(":"))
     starts = fallen_starts(range(a, b))
-    config = json.loads(json.dumps(START))
+    config = current_config()
     if args.config:
         loaded = json.load(open(args.config))
         config = loaded.get("config", loaded)
