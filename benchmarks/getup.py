@@ -1,7 +1,9 @@
 """A figure's get-up scenarios over many seeds: lying face down or face up at rest (the
 skeleton facing the way the seed draws, `scenarios.lying_heading`), within 10 s; and lying
 where a fall left it (`getup-random`: pushed over in a direction the seed draws, only
-`default` acting), within 15 s. How often it ends upright and balanced, and how long it
+`default` acting), within 15 s. The skeleton also lies face down or up rolled 1-5 degrees
+about its long axis (the seed draws the roll): a get-up that only works from a start that is
+exactly symmetric fails there. How often it ends upright and balanced, and how long it
 takes; the supervisor's real-time factor, and the same work's physics alone in MuJoCo C
 (`mujoco.rollout`) as the peer. Writes benchmarks/results/getup_<model>.json.
 
@@ -20,28 +22,51 @@ import time
 
 import envelope
 import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
-from controllers import make_controller
+import numpy as np
+from controllers import make_controller, poses
 from controllers.registry import automatic_names
-from mjx_compose.app.scenarios import GETUP_RANDOM_SECONDS, run_until_balanced, start_state
+from mjx_compose.app.scenarios import (GETUP_RANDOM_SECONDS, lying_heading,
+                                       run_until_balanced, start_state)
 from mjx_compose.model import load_model
+from mjx_compose.physics import turned
 from mjx_compose.supervisor import Supervisor
 from supervisor import physics_peer
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 HOLD = 0.5
-SECONDS = {"getup-prone": 10.0, "getup-supine": 10.0, "getup-random": GETUP_RANDOM_SECONDS}
+SECONDS = {"getup-prone": 10.0, "getup-supine": 10.0, "getup-prone-rolled": 10.0,
+           "getup-supine-rolled": 10.0, "getup-random": GETUP_RANDOM_SECONDS}
 SCENARIOS = tuple(SECONDS)
+ROLL_DEG = (1.0, 5.0)
 
 
 def scenarios(model) -> tuple[str, ...]:
-    """The planar robot's lying starts are the same for every seed; its falls are not."""
+    """The planar robot's lying starts are the same for every seed and it cannot roll; its
+    falls differ."""
     return SCENARIOS if not model.planar else ("getup-random",)
+
+
+def rolled_lying_state(model, face_down: bool, seed: int):
+    """Lying at rest as in getup-prone (or getup-supine), rolled by `ROLL_DEG` degrees
+    (either way, drawn from the seed) about the long axis before it settles."""
+    rng = np.random.default_rng([seed, 5])
+    roll = np.deg2rad(rng.uniform(*ROLL_DEG) * rng.choice([-1.0, 1.0]))
+    angles = poses.prone_pose(model) if face_down else poses.supine_pose(model)
+    qpos = poses.placed_qpos(model, angles, np.pi / 2 if face_down else -np.pi / 2, roll=roll)
+    qpos, qvel = poses.settled_state(model, qpos, angles)
+    return turned(model, qpos, lying_heading(seed)), qvel
+
+
+def scenario_start(model, scenario: str, seed: int):
+    if scenario.endswith("-rolled"):
+        return rolled_lying_state(model, scenario == "getup-prone-rolled", seed)
+    return start_state(model, scenario, seed)
 
 
 def bench(supervisor: Supervisor, model, scenario: str, seeds: list[int]) -> dict:
     times, failures, sim, wall = [], {}, 0.0, 0.0
     for seed in seeds:
-        supervisor.reset(*start_state(model, scenario, seed))
+        supervisor.reset(*scenario_start(model, scenario, seed))
         began = time.perf_counter()
         balanced, at = run_until_balanced(supervisor, SECONDS[scenario], HOLD)
         wall += time.perf_counter() - began

@@ -291,6 +291,8 @@ def getup_lines(model: str) -> list[str]:
     r = env["results"]
     parts = []
     for scenario, lying in (("getup-prone", "lying face down"), ("getup-supine", "lying face up"),
+                            ("getup-prone-rolled", "lying face down rolled 1-5 degrees"),
+                            ("getup-supine-rolled", "lying face up rolled 1-5 degrees"),
                             ("getup-random", "lying where a fall left it")):
         if scenario not in r:
             continue

@@ -85,9 +85,11 @@ def held_squat_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
     return flat_feet_qpos(model, held_squat_pose(model)), np.zeros(model.mj_model.nv)
 
 
-def placed_qpos(model: Model, angles: np.ndarray, pitch: float, clearance: float = 0.002):
-    """The figure pitched by `pitch` (rad; +pi/2 lies face down, -pi/2 face up) with its
-    lowest contact geom `clearance` m above the floor."""
+def placed_qpos(model: Model, angles: np.ndarray, pitch: float, clearance: float = 0.002,
+                roll: float = 0.0):
+    """The figure pitched by `pitch` (rad; +pi/2 lies face down, -pi/2 face up), then (the
+    skeleton) rolled by `roll` about its own long axis, with its lowest contact geom
+    `clearance` m above the floor."""
     import mujoco
 
     mj, data = model.mj_model, mujoco.MjData(model.mj_model)
@@ -96,7 +98,8 @@ def placed_qpos(model: Model, angles: np.ndarray, pitch: float, clearance: float
     if model.planar:
         qpos[2] = pitch
     else:  # about the y axis, the figure still facing +x
-        qpos[3:7] = [np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0]
+        mujoco.mju_mulQuat(qpos[3:7], [np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0],
+                           [np.cos(roll / 2), 0.0, 0.0, np.sin(roll / 2)])
     height = 1 if model.planar else 2
     data.qpos[:] = qpos
     mujoco.mj_kinematics(mj, data)

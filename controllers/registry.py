@@ -10,6 +10,7 @@ from controllers.default import DefaultController
 from controllers.double_stance_to_crouch import DoubleStanceToCrouch
 from controllers.fall import Fall
 from controllers.kneel_to_crouch import KneelToCrouch
+from controllers.lie_flat import LieFlat
 from controllers.plunge_and_roll import PlungeAndRoll
 from controllers.prone_to_kneel import ProneToKneel
 from controllers.protective_step import ProtectiveStep
@@ -29,8 +30,9 @@ REGISTRY: dict[str, dict[str, type]] = {
                "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch,
                "plunge-and-roll": PlungeAndRoll},
     # The skeleton's get-up plays the planar poses in its heading frame
-    # (`sensors.heading_frame`); its other controllers are the planar robot's only so far.
+    # (`sensors.heading_frame`), after lie-flat where a fall left it rolled onto a side.
     "skeleton": {"default": DefaultController, "balance": BalanceController,
+                 "lie-flat": LieFlat,
                  "prone-to-kneel": ProneToKneel, "supine-to-kneel": SupineToKneel,
                  "kneel-to-crouch": KneelToCrouch, "crouch-to-stand": CrouchToStand},
 }
