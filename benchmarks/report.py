@@ -213,9 +213,11 @@ def sampler_rows() -> tuple[list[str], dict | None]:
     rows = []
     for m in models:
         one, all_, c = m["mjx_1_device"], m["mjx_all_devices"], m["mujoco_c_rollout"]
+        every = m.get("ratio_mjx_all_every_contact_over_c_steps")
         rows.append(f"| {m['model']} | {one['steps_per_s'] / 1e3:.1f}k | {all_['steps_per_s'] / 1e3:.1f}k "
                     f"({all_['devices']} devices) | {c['steps_per_s'] / 1e3:.1f}k ({c['threads']} threads) "
-                    f"| {m['ratio_mjx_all_over_c_steps']:.2f} | {all_['samples_per_s']:.0f} "
+                    f"| {m['ratio_mjx_all_over_c_steps']:.2f} "
+                    f"| {'-' if every is None else f'{every:.2f}'} | {all_['samples_per_s']:.0f} "
                     f"| {c['label_agreement_with_mjx_all_devices']:.3f} |")
     return rows, env
 
@@ -367,8 +369,8 @@ def _handover_caption(env: dict, chain: str) -> str:
 SUPERVISOR_HEAD = ["| pre-conditions | push seeds | recovered % (small / medium / large) "
                    "| real-time factor | supervisor / MuJoCo C |", "| --- | --- | --- | --- | --- |"]
 SAMPLER_HEAD = ["| model | MJX, 1 device | MJX, all devices | MuJoCo C | MJX / C (steps) "
-                "| labelled samples/s | labels agree with C |",
-                "| --- | --- | --- | --- | --- | --- | --- |"]
+                "| MJX / C, every contact pair | labelled samples/s | labels agree with C |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
 SVM_HEAD = ["| n | kernel | JAX fit s | SVC fit s | JAX / SVC | accuracy JAX / SVC "
             "| prediction agreement | JAX query us |",
             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -416,7 +418,10 @@ def readme_block() -> str:
              "", *SUPERVISOR_HEAD, *sup, "",
              *walk, *stunt, *repertoire_lines(readme=True), *getup_lines("planar"),
              *getup_lines("skeleton"),
-             "Sampler throughput, balance on identical perturbed starts (steps/s):", "",
+             "Sampler throughput, balance on identical perturbed starts (steps/s). MJX "
+             "simulates only the contact pairs of the geoms a controller may touch the ground "
+             "with while it is sampled (balance: its feet); the column \"every contact pair\" "
+             "is the same sampling with all of them:", "",
              *SAMPLER_HEAD, *samp, "",
              "JAX kernel SVM against scikit-learn's SVC on the same planar balance data "
              "(largest size per kernel):", "", *SVM_HEAD,

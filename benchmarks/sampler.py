@@ -1,8 +1,9 @@
 """Sampler throughput: MJX (one host device, all host devices) against MuJoCo C.
 
-For each model, the balance controller labels the same perturbed starts three ways:
+For each model, the balance controller labels the same perturbed starts four ways:
   (a) MJX sampler on one host device,
   (b) MJX sampler sharded over all host devices,
+  (b') the same with every contact pair, not only balance's `sampled_contacts` (the feet),
   (c) MuJoCo C through `mujoco.rollout` with one thread per core, closed loop: each
       control step, the same JAX controller (the very same object, jitted and vmapped)
       turns the batch's sensordata into torques, then `rollout` advances every running
@@ -49,9 +50,10 @@ CONFIG = SamplerConfig(chunk_size=1024)
 SEED = 0
 
 
-def mjx_run(model, ctrl, n, devices):
+def mjx_run(model, ctrl, n, devices, every_contact=False):
     """Labels n samples with the MJX sampler; returns outcomes, work steps and wall time."""
-    sampler = Sampler(model, ctrl, CONFIG.chunk_size, devices=devices)
+    sampler = Sampler(model, ctrl, CONFIG.chunk_size, devices=devices,
+                      every_contact=every_contact)
     sampler.run(np.arange(min(n, CONFIG.chunk_size)), CONFIG, SEED + 1)  # compile / warm up
     start = time.perf_counter()
     parts = [sampler.run(np.arange(s, min(s + CONFIG.chunk_size, n)), CONFIG, SEED)
@@ -192,8 +194,10 @@ def bench_model(name: str, n: int, skip_startup: bool) -> dict:
     ctrl = make_controller(name, "balance")
     devices = jax.devices()
     rows = {}
-    for label, devs in (("mjx_1_device", devices[:1]), ("mjx_all_devices", devices)):
-        outcome, work, wall = mjx_run(model, ctrl, n, devs)
+    for label, devs, every in (("mjx_1_device", devices[:1], False),
+                               ("mjx_all_devices", devices, False),
+                               ("mjx_all_devices_every_contact", devices, True)):
+        outcome, work, wall = mjx_run(model, ctrl, n, devs, every)
         rows[label] = {"devices": len(devs), "wall_s": round(wall, 2),
                        "steps_per_s": rate(work, wall), "samples_per_s": rate(n, wall),
                        "outcome": outcome}
@@ -218,6 +222,9 @@ def bench_model(name: str, n: int, skip_startup: bool) -> dict:
                                                    / c["samples_per_s"], 3)
     result["ratio_mjx_1_over_c_steps"] = round(rows["mjx_1_device"]["steps_per_s"]
                                                / c["steps_per_s"], 3)
+    result["ratio_mjx_all_every_contact_over_c_steps"] = round(
+        rows["mjx_all_devices_every_contact"]["steps_per_s"] / c["steps_per_s"], 3)
+    result["sampled_contacts"] = list(ctrl.sampled_contacts or ())
     if not skip_startup:
         result.update(startup_times(name))
     return result
@@ -237,11 +244,12 @@ def main() -> None:
                bench_model("skeleton", args.n_skeleton, args.skip_startup)]
     envelope.write(RESULTS, "sampler", {"devices": [str(d) for d in jax.devices()],
                                         "sampler_config": CONFIG.to_dict(), "models": results})
-    print(f"{'model':<10}{'backend':<20}{'steps/s':>10}{'samples/s':>11}{'success':>9}{'agree':>7}")
+    print(f"{'model':<10}{'backend':<30}{'steps/s':>10}{'samples/s':>11}{'success':>9}{'agree':>7}")
     for r in results:
-        for label in ("mjx_1_device", "mjx_all_devices", "mujoco_c_rollout"):
+        for label in ("mjx_1_device", "mjx_all_devices", "mjx_all_devices_every_contact",
+                      "mujoco_c_rollout"):
             row = r[label]
-            print(f"{r['model']:<10}{label:<20}{row['steps_per_s']:>10.0f}{row['samples_per_s']:>11.1f}"
+            print(f"{r['model']:<10}{label:<30}{row['steps_per_s']:>10.0f}{row['samples_per_s']:>11.1f}"
                   f"{row['success_fraction']:>9.2f}{row['label_agreement_with_mjx_all_devices']:>7.2f}")
         print(f"{r['model']:<10}MJX/C steps ratio: {r['ratio_mjx_all_over_c_steps']:.3f}"
               f" (1 device {r['ratio_mjx_1_over_c_steps']:.3f})"

@@ -37,6 +37,7 @@ from mjx_compose.controller import Controller
 from controllers.margins import horizontal, soft_min, upright_margin
 from mjx_compose.physics import Command
 from mjx_compose.sensors import feet_margin, heading_frame, support_centre
+from mjx_compose.model import SUPPORT_GEOMS
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,9 @@ class BalanceController(Controller):
     priority = 5.0
     voluntary = False
     sustains = True
+    # Sampled alone, a sample ends (balanced, or failing its expected performance) while
+    # the figure is still on its feet.
+    sampled_contacts = SUPPORT_GEOMS
 
     @staticmethod
     def default_config():

@@ -43,6 +43,11 @@ class Controller:
     # longer than the sampler's `time_limit` to finish declares its own.
     stop_after: float | None = None
     time_limit: float | None = None
+    # The figure's contact geoms (`model.PART_GEOMS`) that may touch the ground before a
+    # sample of it ends, where that is fewer than all: the sampler then simulates only
+    # their pairs (`model.with_contacts`), and the labels must agree with every pair's
+    # (tests/test_sampler.py). None: every pair.
+    sampled_contacts: tuple[str, ...] | None = None
 
     def __init__(self, model: Model, config=None):
         self.model = model

@@ -175,6 +175,27 @@ def with_scene(name: str, scene) -> Model:
     return _build(name, spec.compile(), identity, scene)
 
 
+@functools.cache
+def with_contacts(model: Model, geoms: tuple[str, ...]) -> Model:
+    """The model with only the contact pairs in which one of the figure's `geoms` takes
+    part (cached). MJX works every pair's constraint rows each step, touching or not, so a
+    controller whose figure stays on its feet while it is sampled alone runs faster with
+    the feet's pairs only (`Controller.sampled_contacts`). Sensors read geometry, not
+    contacts, and read the same. A model with props keeps every pair."""
+    if model.scene is not None:
+        return model
+    unknown = set(geoms) - {g for gs in PART_GEOMS.values() for g in gs}
+    if unknown:
+        raise ValueError(f"not contact geoms of the figure: {sorted(unknown)}")
+    xml = model_path(model.name).read_text()
+    spec = mujoco.MjSpec.from_string(xml)
+    for pair in list(spec.pairs):
+        if pair.geomname1 not in geoms and pair.geomname2 not in geoms:
+            spec.delete(pair)
+    identity = hashlib.sha256((xml + repr(sorted(geoms))).encode()).hexdigest()
+    return _build(model.name, spec.compile(), identity)
+
+
 def _build(name: str, mj_model: mujoco.MjModel, sha256: str, scene=None) -> Model:
     table = model_table(name)
     names = lambda obj, i: mujoco.mj_id2name(mj_model, obj, i)  # noqa: E731

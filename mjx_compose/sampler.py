@@ -42,7 +42,7 @@ from mjx_compose import physics, program_cache, sensors as sensing
 from mjx_compose.controller import Controller
 from mjx_compose.errors import UserError
 from mjx_compose.features import feature_names, features  # noqa: F401 (re-exported)
-from mjx_compose.model import Model
+from mjx_compose.model import Model, with_contacts
 from mjx_compose.rollout import initial_memory
 from mjx_compose.starts import START_CAPACITY, StartSet, check as check_starts
 
@@ -196,7 +196,11 @@ class Sampler:
     """
 
     def __init__(self, model: Model, controller: Controller, chunk_size: int,
-                 lanes_per_device: int = 64, devices=None):
+                 lanes_per_device: int = 64, devices=None, every_contact: bool = False):
+        """`every_contact`: simulate every contact pair, not only the controller's
+        `sampled_contacts`."""
+        if controller.sampled_contacts is not None and not every_contact:
+            model = with_contacts(model, tuple(controller.sampled_contacts))
         self.model, self.controller = model, controller
         self.devices = list(devices or jax.devices())
         self.mesh = Mesh(np.array(self.devices), ("batch",))

@@ -112,3 +112,21 @@ def test_a_3d_figures_cpu_programs_compile_without_the_fusion_emitters_that_slow
 
     assert options("skeleton") == {"xla_cpu_use_fusion_emitters": False}
     assert options("planar") is None
+
+
+@pytest.mark.slow
+def test_balance_sampled_with_its_feet_pairs_only_labels_as_with_every_pair():
+    """balance declares that its samples end while the figure is on its feet
+    (`sampled_contacts`); the labels must say so: every pair's and the feet's agree."""
+    model = mjx_compose.load_model("planar")
+    ctrl = make_controller("planar", "balance")
+    feet = sampler.Sampler(model, ctrl, CONFIG.chunk_size)
+    assert feet.model.mj_model.npair == 4 < model.mj_model.npair
+    every = sampler.Sampler(model, ctrl, CONFIG.chunk_size, every_contact=True)
+    assert every.model is model
+    indices = np.arange(N)
+    a, b = feet.run(indices, CONFIG, 3), every.run(indices, CONFIG, 3)
+    np.testing.assert_array_equal(a.force, b.force)  # the same perturbations
+    labels_a, labels_b = dataset.labels(a.outcome), dataset.labels(b.outcome)
+    assert 0 < np.sum(labels_b == 1) < N  # both classes: the agreement means something
+    assert np.mean(labels_a == labels_b) >= 0.97
