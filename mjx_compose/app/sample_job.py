@@ -141,8 +141,8 @@ def run(model_name: str, controller_name: str, n: int, seed: int, out,
         "scene": None if scene is None else [box._asdict() for box in scene.boxes],
         "controller": controller_name, "controller_code": controller_code(controller),
         # the contact geoms whose pairs were simulated (`Controller.sampled_contacts`)
-        "sampled_contacts": (None if controller.sampled_contacts is None or scene is not None
-                             else list(controller.sampled_contacts)),
+        "sampled_contacts": (None if controller.sampled_contacts is None
+                             or model.scene is not None else list(controller.sampled_contacts)),
         "seed": seed, "n": n,
         "feature_names": feature_names(model), "config": config.to_dict(),
         "chunk_size": config.chunk_size, "n_shards": n_shards, "complete": False,
