@@ -73,8 +73,9 @@ def tick_and_bid_us(supervisor: Supervisor, repeats: int = 2000, rounds: int = 7
     """One tick of the active controller (sensors, every manual margin, the controller),
     and one bid, in us (median over rounds). With manual pre-conditions the bid is part of
     the tick: its cost is the tick compiled with `decide` minus without, timed in
-    alternating rounds. With learned ones it is a program of its own (the SVM values and
-    the bid on them), timed alone."""
+    alternating rounds. With learned ones the host bids, asking the SVMs that can still
+    win at the current state (timed alone), and `margins_us` is every SVM's margin and the
+    bid on them, as a recording reads them."""
     programs = supervisor.tick_programs()
     tick, tick_args = programs["tick"]
 
@@ -84,19 +85,24 @@ def tick_and_bid_us(supervisor: Supervisor, repeats: int = 2000, rounds: int = 7
             jax.block_until_ready(fn(*args))
         return (time.perf_counter() - start) / repeats * 1e6
 
-    ticks, bids = [], []
+    ticks, bids, margins = [], [], []
     if "learned_bid" in programs:
         learned_bid, bid_args = programs["learned_bid"]
+        every_margin, margin_args = programs["learned_margins"]
         for _ in range(rounds):
             ticks.append(per_call(tick, *tick_args))
             bids.append(per_call(learned_bid, *bid_args))
+            margins.append(per_call(every_margin, *margin_args))
     else:
         without_bid, without_args = programs["tick_without_bid"]
         for _ in range(rounds):
             ticks.append(per_call(tick, *tick_args))
             bids.append(ticks[-1] - per_call(without_bid, *without_args))
-    return {"bid_us": round(float(np.median(bids)), 2),
-            "tick_us": round(float(np.median(ticks)), 1)}
+    out = {"bid_us": round(float(np.median(bids)), 2),
+           "tick_us": round(float(np.median(ticks)), 1)}
+    if margins:
+        out["margins_us"] = round(float(np.median(margins)), 1)
+    return out
 
 
 def physics_peer(supervisor: Supervisor, model, seconds: float = 5.0, start=None) -> dict:

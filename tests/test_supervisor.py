@@ -3,6 +3,7 @@ get-up chain, and the Rerun recording."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 
 import jax
@@ -21,7 +22,7 @@ from mjx_compose.model import load_model, with_scene
 from mjx_compose.physics import Command
 from mjx_compose.sampler import feature_names
 from learning.bank import SVMBank as LearnedBank
-from mjx_compose.supervisor import (SMALL_BUFFER, Supervisor, UserCommand,
+from mjx_compose.supervisor import (SMALL_BUFFER, Supervisor, SupervisorConfig, UserCommand,
                                    parse_command)
 
 BACKWARD_PUSH_N = 350.0  # N for 0.2 s: the figure falls backward (balance cannot hold it)
@@ -480,6 +481,41 @@ def _linear_machine(planar, controller, feature, offset):
         dual_coef=np.ones(1, np.float32), intercept=-offset, threshold=0.0,
         feature_mean=np.zeros(len(names), np.float32),
         feature_scale=np.ones(len(names), np.float32), info={})
+
+
+@pytest.mark.parametrize("outside", ["manual", "no"])
+def test_the_online_learned_bid_picks_the_winner_that_every_machines_margin_gives(
+        planar, repertoire, outside):
+    # On-line the bid evaluates only the machines that can still win; the record evaluates
+    # every machine. At every step of a push that topples the figure, both pick the same
+    # controller, and that controller changes (the bid is not trivially default's).
+    from mjx_compose.app.scenarios import pelvis_push
+
+    rng = np.random.default_rng(3)
+    names = [n for n in repertoire.names if n != "default"]
+    learned = {n: dataclasses.replace(  # varies along the run: unit feature scale
+        _random_machine(planar, rng, "rbf", 40, controller=n),
+        feature_mean=np.zeros(len(feature_names(planar)), np.float32),
+        feature_scale=np.ones(len(feature_names(planar)), np.float32))
+        for n in names[1::2]}
+    learned |= {n: _linear_machine(planar, n, "up_z", 0.9) for n in names[::2]}
+    config = SupervisorConfig(outside_data=outside, domain_limit=4.0)
+    push = pelvis_push(planar, BACKWARD_PUSH_N, 180.0)
+    for centred in (False, True):
+        supervisor = Supervisor(planar, repertoire.controllers, learned, config)
+        supervisor.reset(*poses.standing_state(planar))
+        record = supervisor.run(3.0, push)
+        handovers = list(record.pending.values())
+        x = np.stack([np.asarray(h)[:len(feature_names(planar))] for h in handovers])
+        learned = {n: m if m.kernel.kind == "linear" else dataclasses.replace(  # says yes
+            m, threshold=m.threshold + float(np.median(m.margin(x))))  # half the run
+            for n, m in learned.items()}
+    assert len(handovers) == len(record)
+    winner_at = supervisor.layout["winner"].start
+    online = [int(supervisor._learned_winner(h)) for h in handovers]
+    every = [int(supervisor._learned_decision(h)[winner_at]) for h in handovers]
+    assert online == every
+    assert len(set(online)) >= 3, collections.Counter(online)
 
 
 def test_learned_margins_read_every_step_or_only_at_the_end_give_the_same_run(

@@ -17,9 +17,10 @@ own jitted `tick`: it reads the sensors, evaluates every manual pre-condition an
 controller's `act`, `post` and `expected`, and the bid itself (who is eligible and who
 would win, from per-controller scores the host keeps: priority, boost, loop-guard and
 voluntary bars), so a step costs one call and the host only acts on the answer. With
-learned pre-conditions (SVMs on the sampler's feature vector) a second program,
-`_learned_bid`, evaluates them and bids instead (a `learned.MarginBank`); it runs when a bid is
-due, and for the other steps when their margins are read (`Record.resolve`). A tick
+learned pre-conditions (SVMs on the sampler's feature vector, a `learned.MarginBank`)
+the host bids instead when a bid is due, calling each machine's own program only while
+it can still win (in order of score, until one is eligible); the record evaluates every
+machine, with the same programs, when its margins are read (`Record.resolve`). A tick
 takes two float32 vectors (the sensed MjData fields; qpos, qvel, the host's head and the
 controller's memory) and returns one (its results and the new memory), each small enough (`SMALL_BUFFER`) that
 XLA runs the program on the calling thread: on the CPU, per-call argument conversion,

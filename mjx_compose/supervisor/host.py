@@ -17,12 +17,12 @@ from jax.flatten_util import ravel_pytree
 from mjx_compose import fused, physics, sensors as sensing
 from mjx_compose.controller import Controller
 from mjx_compose.errors import UserError
-from mjx_compose.features import features
+from mjx_compose.features import feature_names, features
 from mjx_compose.model import Model
 from mjx_compose.supervisor.bidding import decide, manual_margin
 from mjx_compose.supervisor.commands import STOP, UserCommand
 from mjx_compose.supervisor.config import SupervisorConfig, default_config
-from mjx_compose.supervisor.learned import make_bank
+from mjx_compose.supervisor.learned import machine_value, make_bank
 from mjx_compose.supervisor.packing import (InputHead, InputPacker, TickOut, actuated_view,
                                             pack_decision, pack_output, terrain_input,
                                             tick_layout, unpack_input, unpack_output)
@@ -87,7 +87,14 @@ class Supervisor:
         self._ticks: dict[int, Callable] = shared["ticks"]
         if preconditions and "learned_bid" not in shared:
             shared["learned_bid"] = jax.jit(self._learned_bid_impl)
-        self._learned_bid = shared.get("learned_bid")
+            shared["machines"] = [jax.jit(functools.partial(self._machine_impl, i))
+                                  for i in range(self._learned.count)]
+        self._learned_bid, self._machines = shared.get("learned_bid"), shared.get("machines")
+        slots = {int(c): i for i, c in enumerate(self.learned_slots)}
+        self._slot_of = [slots.get(c) for c in range(len(self.names))]
+        self._outside_manual = self.config.outside_data == "manual"
+        self._handover_at = len(feature_names(model))  # the features come first
+        self._bid_order: dict[bytes, list[int]] = {}  # scores -> candidates by score
         # Memories travel flattened inside the tick's input and output vectors. A
         # controller that wins starts from fresh memory (made inside its tick), so until
         # then a blank of the right size stands in.
@@ -127,7 +134,7 @@ class Supervisor:
         vector = pack_output(decision, tau, springs, state, obs, ravel_pytree(memory)[0])
         if self._learned is None:
             return vector
-        # The learned margins, and the bid on them, are a second program (`_learned_bid`):
+        # The learned margins are programs of their own, one per machine (`_machines`):
         # their support vectors are constants far larger than SMALL_BUFFER, and here they
         # would hand every kernel of the tick to XLA's thread pool.
         x = features(model, state, obs)
@@ -136,15 +143,14 @@ class Supervisor:
                                     self._learned.inside(x).astype(jnp.float32)])
         return vector, handover
 
-    def _learned_bid_impl(self, handover):
-        """From a tick's handover: every margin (learned ones where their data reaches) and
-        the bid on them, as the first `n + 2` entries of a tick's output (`tick_layout`)."""
-        n, count = len(self.names), self._learned.count
-        width = handover.shape[0] - 2 * n - 4 - count
-        x, margins, scores, flags, inside = jnp.split(
-            handover, np.cumsum([width, n, n, 4]))
-        learned, inside = self._learned.values(x), inside > 0.5
-        slots = self.learned_slots
+    def _learned_bid_impl(self, handover, learned):
+        """From a tick's handover and every learned machine's margin there: every margin
+        (learned ones where their data reaches) and the bid on them, as the first `n + 2`
+        entries of a tick's output (`tick_layout`)."""
+        n = len(self.names)
+        _, margins, scores, flags, inside = jnp.split(
+            handover, self._handover_at + np.cumsum([0, n, n, 4]))
+        inside, slots = inside > 0.5, self.learned_slots
         outside = (fused.take(margins, slots) if self.config.outside_data == "manual"
                    else jnp.full(len(slots), -1.0, jnp.float32))
         margins = fused.set_at(margins, slots, jnp.where(inside, learned, outside))
@@ -154,6 +160,51 @@ class Supervisor:
         return jnp.concatenate([jnp.ravel(jnp.asarray(p, jnp.float32))
                                 for p in pack_decision(margins, eligible, winner)])
 
+    def _machine_impl(self, slot: int, handover):
+        """Learned machine `slot`'s margin at a tick's handover: its own program, a chain
+        of a few kernels, which XLA runs on the calling thread."""
+        return machine_value(self._learned, slot)(handover[:self._handover_at])
+
+    def _learned_winner(self, handover) -> int:
+        """The learned bid's winner (the same as `_learned_decision`'s), evaluating only
+        the machines that can still win: the controllers in order of score (ties to the
+        one listed first), each learned machine only when its data reaches the state and
+        no controller with a higher score is eligible. While balance holds the figure
+        that is one machine of twelve. The rules are `decide`'s."""
+        values = np.asarray(handover)
+        n, at = len(self.names), self._handover_at
+        margins, scores = values[at:at + n], values[at + n:at + 2 * n]
+        flags, inside = values[at + 2 * n:at + 2 * n + 4], values[at + 2 * n + 4:]
+        ok, done, active, sustains = flags[0] > 0.5, flags[1] > 0.5, int(flags[2]), flags[3] > 0.5
+        key = scores.tobytes()
+        order = self._bid_order.get(key)
+        if order is None:  # the scores change only when a command, a bar or a win does
+            order = [int(c) for c in np.argsort(-scores, kind="stable") if scores[c] > -np.inf]
+            if len(self._bid_order) > 64:
+                self._bid_order.clear()
+            self._bid_order[key] = order
+        for c in order:
+            own = c == active
+            if own and done and ok and sustains:
+                return c
+            slot = self._slot_of[c]
+            if slot is None:
+                allowed = margins[c] > 0
+            elif inside[slot] > 0.5:
+                allowed = float(self._machines[slot](handover)) > 0
+            else:
+                allowed = self._outside_manual and margins[c] > 0
+            if allowed and (ok or not own):
+                return c
+        return self.default_index
+
+    def _learned_decision(self, handover) -> np.ndarray:
+        """Every margin, learned ones from every machine, and the bid on them (the
+        decision vector the record shows; its winner is `_learned_winner`'s)."""
+        learned = np.array([self._machines[i](handover) for i in range(self._learned.count)],
+                           np.float32)
+        return np.asarray(self._learned_bid(handover, learned))
+
     def _tick(self, index: int):
         """Controller `index`'s compiled tick (compiled the first time it runs)."""
         if index not in self._ticks:
@@ -162,15 +213,18 @@ class Supervisor:
 
     def tick_programs(self) -> dict[str, tuple[Callable, tuple]]:
         """The active controller's compiled programs and their inputs at the current
-        state, to time them: `tick`; with learned pre-conditions `learned_bid` (the SVMs
-        and the bid on them), else `tick_without_bid` (the tick compiled without `decide`).
-        Calling them changes nothing."""
+        state, to time them: `tick`; with learned pre-conditions `learned_bid` (the bid as
+        it runs on-line: the machines that can still win) and `learned_margins` (every
+        machine and the bid on them, as the record shows them), else `tick_without_bid`
+        (the tick compiled without `decide`). Calling them changes nothing."""
         index = self.active
         sensed, flat = (v.copy() for v in self._pack_input[index](self.memories[index]))
         tick = self._tick(index)
         programs = {"tick": (tick, (sensed, flat))}
         if self._learned is not None:
-            programs["learned_bid"] = (self._learned_bid, (tick(sensed, flat)[1],))
+            handover = tick(sensed, flat)[1]
+            programs["learned_bid"] = (self._learned_winner, (handover,))
+            programs["learned_margins"] = (self._learned_decision, (handover,))
         else:
             without = jax.jit(functools.partial(self._tick_impl, index, bid=False))
             programs["tick_without_bid"] = (without, (sensed, flat))
@@ -221,7 +275,7 @@ class Supervisor:
         self.post_holds = False  # the last step's: the active controller's post-conditions
         self._update_scores(0.0)
         self.record = Record(self.names, self.priorities, self.layout,
-                             learned_bid=self._learned_bid,
+                             learned_bid=None if self._learned is None else self._learned_decision,
                              learned=tuple(self.names[i] for i in self.learned_slots),
                              window=record_window, on_flush=on_flush)
 
@@ -272,7 +326,7 @@ class Supervisor:
     def _tick_vector(self, active: int, reset: bool):
         """Runs controller `active`'s tick on the current MjData. Returns its output, which
         carries its new memory (not yet stored), and with learned pre-conditions the
-        handover for `_learned_bid` (else None)."""
+        handover for the learned bid (else None)."""
         head = self._head.values
         head[0] = time = self.data.time
         head[1], head[2] = time - self.activated_at, reset
@@ -282,13 +336,12 @@ class Supervisor:
             return np.asarray(out), None
         return np.asarray(out[0]), out[1]
 
-    def _decision(self, out: np.ndarray, handover) -> np.ndarray:
-        """The vector holding the step's margins, eligibility and winner."""
-        return out if handover is None else np.asarray(self._learned_bid(handover))
-
     def _call(self, active: int, reset: bool) -> TickOut:
         out, handover = self._tick_vector(active, reset)
-        return unpack_output(out, self._decision(out, handover), self.layout)
+        if handover is None:
+            return unpack_output(out, out, self.layout)
+        self._learned_winner(handover)
+        return unpack_output(out, self._learned_decision(handover), self.layout)
 
     def memory(self, index: int):
         """Controller `index`'s stored memory as its pytree (e.g. `FSMMemory`)."""
@@ -352,15 +405,17 @@ class Supervisor:
         waiting = self.request is not None and self.request != active
         bid = (force_bid or waiting or failed or done or active == self.default_index) \
             and self.only is None
-        # The learned bid (its own program) runs only when its answer is used now.
-        decision = self._decision(out, handover) if bid or handover is None else None
+        # With learned pre-conditions the host bids, only when a bid is due, and asks the
+        # machines only who wins; the record computes every margin when it is read.
+        decision = out if handover is None else None
         if bid:
+            winner = (int(out[self._winner_at]) if handover is None
+                      else int(self._learned_winner(handover)))
             if failed and time - self.activated_at <= self.config.guard_seconds:
                 self.barred_until[active] = time + self.config.guard_cooldown
                 self._log("guard", f"{self.names[active]} failed right after winning; "
                           f"barred for {self.config.guard_cooldown:.2f} s")
                 self._update_scores(time)
-            winner = int(decision[self._winner_at])
             if not (failed or done) and active != self.default_index and winner != self.request:
                 winner = active
             if winner != active:

@@ -6,12 +6,15 @@ A learned pre-condition is an object with `controller` (the name it was trained 
 for a list of pre-conditions of its own kind. A bank answers for the sampler's feature
 vector `x` (`mjx_compose.features`): `values(x)`, each machine's margin (> 0: predicted to
 succeed), and `inside(x)`, whether `x` lies in the region its training data covered;
-outside it the controller's manual pre-condition answers. Both are pure JAX functions.
-`inside` must use only small constants: it joins the tick (`packing.SMALL_BUFFER`)."""
+outside it the controller's manual pre-condition answers. A bank may also offer
+`value(i, x)`, machine `i`'s margin alone, which lets the bid evaluate only the machines
+that can still win (`machine_value`). All are pure JAX functions. `inside` must use only
+small constants: it joins the tick (`packing.SMALL_BUFFER`)."""
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence
+import functools
+from typing import Callable, Protocol, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -28,6 +31,13 @@ class MarginBank(Protocol):
         """(count,) each machine's margin at `x`."""
 
 
+def machine_value(bank: MarginBank, i: int) -> Callable:
+    """x -> machine `i`'s margin: the bank's own `value` where it has one."""
+    if hasattr(bank, "value"):
+        return functools.partial(bank.value, i)
+    return lambda x: bank.values(x)[i]
+
+
 class _Concatenated:
     """Banks of several kinds of pre-condition, answering in the order they were given."""
 
@@ -40,6 +50,14 @@ class _Concatenated:
 
     def values(self, x) -> jax.Array:
         return jnp.concatenate([b.values(x) for b in self.banks])[self.order]
+
+    def value(self, i: int, x) -> jax.Array:
+        position = int(self.order[i])
+        for bank in self.banks:
+            if position < bank.count:
+                return machine_value(bank, position)(x)
+            position -= bank.count
+        raise IndexError(i)
 
 
 def make_bank(learned: Sequence, domain_limit: float) -> MarginBank:
