@@ -74,16 +74,22 @@ TORQUE = {"head": 60, "neck": 100, "waist": 300, "shoulder": 120, "elbow": 90,
 # way it faces (a skeleton pushing up on its hands slid and rolled over when turned 1 rad,
 # and got up when turned 0). The planar robot moves along one axis only.
 CONE = {True: "pyramidal", False: "elliptic"}
+# Line-search steps: with the elliptic cone MuJoCo C's line search needs more than 6 to
+# reach what MJX's does. Balance sampled on the skeleton from the same 256 perturbed starts
+# (`benchmarks/sampler.py`'s peer): C's labels agreed with MJX's on 0.93 with 6 steps, 0.94
+# with 6 iterations, 0.97 with 8 and 8, 0.996 with 12 steps (3 iterations); MJX's labels
+# were the same with all of them.
+LS_ITERATIONS = {True: 6, False: 12}
 
 
 def option(planar: bool) -> str:
-    return ('<option timestep="0.002" integrator="implicitfast" iterations="3" ls_iterations="6"'
-            f' cone="{CONE[planar]}" jacobian="dense"/>')
+    return (f'<option timestep="0.002" integrator="implicitfast" iterations="3" '
+            f'ls_iterations="{LS_ITERATIONS[planar]}" cone="{CONE[planar]}" jacobian="dense"/>')
 
 
 SOLVER_NOTE = """\
   Solver: implicitfast (PD damping and joint damping integrated implicitly), dt 2 ms,
-  3 solver iterations and 6 line-search steps: MJX on CPU costs grow with both, and
+  3 solver iterations and {ls} line-search steps: MJX on CPU costs grow with both, and
   docs/design.md records default settings 8x slower. Contacts are explicit sphere/capsule
   pairs (heel and toe: lateral capsules, 2 contacts each) with the floor only (no
   self-collision), condim 3, friction 0.6, {cone} cone{cone_why}. The sensors count a
@@ -320,7 +326,7 @@ def render(w: Writer, body: list[str]) -> str:
   of v degrees past a limit, v capped at {SPRING_MAX_VIOLATION_DEG} deg (so at most
   {SPRING_SCALE * (math.exp(SPRING_RATE * SPRING_MAX_VIOLATION_DEG) - 1):.0f} N m), plus the limit damping in physics.py.
   Torque limits (N m) are the motors' ctrlrange; PD torques are clipped to them.
-{SOLVER_NOTE.format(cone=CONE[w.planar], cone_why=cone_why)}
+{SOLVER_NOTE.format(cone=CONE[w.planar], cone_why=cone_why, ls=LS_ITERATIONS[w.planar])}
 -->
 <mujoco model="{name}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>

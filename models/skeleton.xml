@@ -19,7 +19,7 @@
   890 N m), plus the limit damping in physics.py.
   Torque limits (N m) are the motors' ctrlrange; PD torques are clipped to them.
   Solver: implicitfast (PD damping and joint damping integrated implicitly), dt 2 ms,
-  3 solver iterations and 6 line-search steps: MJX on CPU costs grow with both, and
+  3 solver iterations and 12 line-search steps: MJX on CPU costs grow with both, and
   docs/design.md records default settings 8x slower. Contacts are explicit sphere/capsule
   pairs (heel and toe: lateral capsules, 2 contacts each) with the floor only (no
   self-collision), condim 3, friction 0.6, elliptic cone (isotropic: a pyramid's friction depends on the heading). The sensors count a
@@ -29,7 +29,7 @@
 -->
 <mujoco model="skeleton">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast" iterations="3" ls_iterations="6" cone="elliptic" jacobian="dense"/>
+  <option timestep="0.002" integrator="implicitfast" iterations="3" ls_iterations="12" cone="elliptic" jacobian="dense"/>
   <size memory="4M"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <default>
