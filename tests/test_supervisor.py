@@ -501,15 +501,19 @@ def test_the_online_learned_bid_picks_the_winner_that_every_machines_margin_give
     learned |= {n: _linear_machine(planar, n, "up_z", 0.9) for n in names[::2]}
     config = SupervisorConfig(outside_data=outside, domain_limit=4.0)
     push = pelvis_push(planar, BACKWARD_PUSH_N, 180.0)
-    for centred in (False, True):
+
+    def run_pushed(learned):
         supervisor = Supervisor(planar, repertoire.controllers, learned, config)
         supervisor.reset(*poses.standing_state(planar))
         record = supervisor.run(3.0, push)
-        handovers = list(record.pending.values())
-        x = np.stack([np.asarray(h)[:len(feature_names(planar))] for h in handovers])
-        learned = {n: m if m.kernel.kind == "linear" else dataclasses.replace(  # says yes
-            m, threshold=m.threshold + float(np.median(m.margin(x))))  # half the run
-            for n, m in learned.items()}
+        return supervisor, record, list(record.pending.values())
+
+    _, _, handovers = run_pushed(learned)
+    x = np.stack([np.asarray(h)[:len(feature_names(planar))] for h in handovers])
+    learned = {n: m if m.kernel.kind == "linear" else dataclasses.replace(  # says yes half
+        m, threshold=m.threshold + float(np.median(m.margin(x))))  # the run
+        for n, m in learned.items()}
+    supervisor, record, handovers = run_pushed(learned)
     assert len(handovers) == len(record)
     winner_at = supervisor.layout["winner"].start
     online = [int(supervisor._learned_winner(h)) for h in handovers]
