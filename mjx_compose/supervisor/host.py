@@ -340,7 +340,6 @@ class Supervisor:
         out, handover = self._tick_vector(active, reset)
         if handover is None:
             return unpack_output(out, out, self.layout)
-        self._learned_winner(handover)
         return unpack_output(out, self._learned_decision(handover), self.layout)
 
     def memory(self, index: int):
