@@ -39,6 +39,7 @@ from controllers.legs import PlanarLegs
 from controllers.protective_step import capture_point, feet_extent
 from mjx_compose import fused
 from mjx_compose.controller import Controller
+from mjx_compose.model import PART_GEOMS, SUPPORT_GEOMS
 from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, sign_margin,
                                  soft_min, upright_margin)
 from mjx_compose.physics import Command, joint_angles
@@ -84,6 +85,9 @@ class GatherMemory(NamedTuple):
 class DoubleStanceToCrouch(Controller):
     name = "double-stance-to-crouch"
     priority = 5.5  # above balance: balance's standing pose cannot close a split
+    # A sample ends (crouched, or failing its expected performance: a knee, the trunk, the
+    # head or a thigh touching) while the figure is on its feet and, at most, its hands.
+    sampled_contacts = SUPPORT_GEOMS + PART_GEOMS["hand_l"] + PART_GEOMS["hand_r"]
 
     @staticmethod
     def default_config():

@@ -43,6 +43,7 @@ from controllers import poses
 from controllers.legs import PlanarLegs
 from mjx_compose import fused
 from mjx_compose.controller import Controller
+from mjx_compose.model import SUPPORT_GEOMS
 from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, sign_margin,
                                  soft_min, upright_margin)
 from mjx_compose.physics import Command, joint_angles
@@ -119,6 +120,9 @@ def capture_outside(sensors) -> jax.Array:
 class ProtectiveStep(Controller):
     name = "protective-step"
     priority = 4.5
+    # Sampled alone, a sample ends (balanced, or failing its expected performance: any
+    # other part touching) while the figure is still on its feet.
+    sampled_contacts = SUPPORT_GEOMS
 
     @staticmethod
     def default_config():

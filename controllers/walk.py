@@ -41,6 +41,7 @@ from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, s
                                  soft_min, upright_margin)
 from mjx_compose import fused
 from mjx_compose.controller import Controller
+from mjx_compose.model import SUPPORT_GEOMS
 from mjx_compose.physics import Command, joint_angles, joint_velocities
 from mjx_compose.sensors import GRAVITY
 
@@ -119,6 +120,9 @@ class Walk(Controller):
     # still again, balanced, without a fall.
     stop_after = 1.5  # s
     time_limit = 8.0  # s
+    # A sample ends (standing, or failing its expected performance: any other part
+    # touching) while the figure is still on its feet.
+    sampled_contacts = SUPPORT_GEOMS
 
     @staticmethod
     def default_config():

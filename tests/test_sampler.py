@@ -7,6 +7,7 @@ import pytest
 
 import mjx_compose
 from controllers import make_controller
+from controllers.registry import controller_names
 from mjx_compose import dataset, sampler
 from mjx_compose.sampler import DIVERGED, FAILURE, SUCCESS
 
@@ -114,18 +115,26 @@ def test_a_3d_figures_cpu_programs_compile_without_the_fusion_emitters_that_slow
     assert options("planar") is None
 
 
+def _declaring_contacts(model_name: str) -> list[str]:
+    return [n for n in controller_names(model_name)
+            if make_controller(model_name, n).sampled_contacts is not None]
+
+
 @pytest.mark.slow
-def test_balance_sampled_with_its_feet_pairs_only_labels_as_with_every_pair():
-    """balance declares that its samples end while the figure is on its feet
-    (`sampled_contacts`); the labels must say so: every pair's and the feet's agree."""
+@pytest.mark.parametrize("name", _declaring_contacts("planar"))
+def test_a_controller_sampled_with_its_declared_pairs_only_labels_as_with_every_pair(name):
+    """A controller that declares the geoms its samples end on (`sampled_contacts`: the
+    feet, and for double-stance-to-crouch the hands) is sampled with their pairs only;
+    the labels must say so: every pair's and those pairs' agree."""
     model = mjx_compose.load_model("planar")
-    ctrl = make_controller("planar", "balance")
-    feet = sampler.Sampler(model, ctrl, CONFIG.chunk_size)
-    assert feet.model.mj_model.npair == 4 < model.mj_model.npair
+    ctrl = make_controller("planar", name)
+    declared = sampler.Sampler(model, ctrl, CONFIG.chunk_size)
+    assert declared.model.mj_model.npair < model.mj_model.npair
     every = sampler.Sampler(model, ctrl, CONFIG.chunk_size, every_contact=True)
     assert every.model is model
     indices = np.arange(N)
-    a, b = feet.run(indices, CONFIG, 3), every.run(indices, CONFIG, 3)
+    config = dataclasses.replace(CONFIG, time_limit=4.0)  # a crouch takes about 3 s
+    a, b = declared.run(indices, config, 3), every.run(indices, config, 3)
     np.testing.assert_array_equal(a.force, b.force)  # the same perturbations
     labels_a, labels_b = dataset.labels(a.outcome), dataset.labels(b.outcome)
     assert 0 < np.sum(labels_b == 1) < N  # both classes: the agreement means something
