@@ -11,6 +11,7 @@ sensors and controllers share.
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 import importlib.resources
@@ -46,6 +47,11 @@ PART_GEOMS = {
 }
 # Support polygon vertices, in this order.
 SUPPORT_GEOMS = ("heel_l_c", "toe_l_c", "heel_r_c", "toe_r_c")
+# Line-search steps MJX takes where they differ from the model's (MuJoCo C's): the
+# skeleton's 12 are what C needs with the elliptic cone (models/generate.py); MJX's labels
+# are the same with 6 (balance, 1,024 perturbed starts: all equal) and it samples 1.14x
+# as fast.
+MJX_LS_ITERATIONS = {"skeleton": 6}
 
 @dataclass(frozen=True, eq=False)
 class Model:
@@ -205,7 +211,7 @@ def _build(name: str, mj_model: mujoco.MjModel, sha256: str, scene=None) -> Mode
         name=name,
         mj_model=mj_model,
         # MJX's default, jax.devices()[0], belongs to process 0 under jax.distributed.
-        mjx_model=mjx.put_model(mj_model, device=jax.local_devices()[0]),
+        mjx_model=mjx.put_model(_for_mjx(name, mj_model), device=jax.local_devices()[0]),
         xml_sha256=sha256,
         dof_names=_dof_names(mj_model),
         actuator_names=[names(mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj_model.nu)],
@@ -224,6 +230,15 @@ def _build(name: str, mj_model: mujoco.MjModel, sha256: str, scene=None) -> Mode
         terrain=(scene.surfaces() if scene is not None
                  else np.zeros((0, 3), np.float32)),
     )
+
+
+def _for_mjx(name: str, mj_model: mujoco.MjModel) -> mujoco.MjModel:
+    """The MuJoCo model MJX simulates: the same, but for `MJX_LS_ITERATIONS`."""
+    if name not in MJX_LS_ITERATIONS:
+        return mj_model
+    mjx_model = copy.deepcopy(mj_model)
+    mjx_model.opt.ls_iterations = MJX_LS_ITERATIONS[name]
+    return mjx_model
 
 
 def _points(mj_model: mujoco.MjModel, geoms) -> tuple[np.ndarray, np.ndarray]:
