@@ -47,11 +47,6 @@ PART_GEOMS = {
 }
 # Support polygon vertices, in this order.
 SUPPORT_GEOMS = ("heel_l_c", "toe_l_c", "heel_r_c", "toe_r_c")
-# Line-search steps MJX takes where they differ from the model's (MuJoCo C's): the
-# skeleton's 12 are what C needs with the elliptic cone (models/generate.py); MJX's labels
-# are the same with 6 (balance, 1,024 perturbed starts: all equal) and it samples 1.14x
-# as fast.
-MJX_LS_ITERATIONS = {"skeleton": 6}
 
 @dataclass(frozen=True, eq=False)
 class Model:
@@ -211,8 +206,8 @@ def _build(name: str, mj_model: mujoco.MjModel, sha256: str, scene=None) -> Mode
         name=name,
         mj_model=mj_model,
         # MJX's default, jax.devices()[0], belongs to process 0 under jax.distributed.
-        mjx_model=mjx.put_model(_for_mjx(name, mj_model), device=jax.local_devices()[0]),
-        xml_sha256=sha256,
+        mjx_model=mjx.put_model(_for_mjx(table, mj_model), device=jax.local_devices()[0]),
+        xml_sha256=_with_mjx_options(sha256, table),
         dof_names=_dof_names(mj_model),
         actuator_names=[names(mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj_model.nu)],
         actuated_qpos=mj_model.jnt_qposadr[actuated_joints].copy(),
@@ -232,13 +227,27 @@ def _build(name: str, mj_model: mujoco.MjModel, sha256: str, scene=None) -> Mode
     )
 
 
-def _for_mjx(name: str, mj_model: mujoco.MjModel) -> mujoco.MjModel:
-    """The MuJoCo model MJX simulates: the same, but for `MJX_LS_ITERATIONS`."""
-    if name not in MJX_LS_ITERATIONS:
+def _for_mjx(table: dict, mj_model: mujoco.MjModel) -> mujoco.MjModel:
+    """The MuJoCo model MJX simulates: the same, but for the solver options NAME.json's
+    `mjx_options` sets. The skeleton's: 6 line-search steps where MuJoCo C needs 12 with the
+    elliptic cone (models/generate.py); MJX's labels are the same with 6 (balance, 1,024
+    perturbed starts: all equal) and it samples 1.14x as fast (docs/design.md)."""
+    options = table.get("mjx_options", {})
+    if not options:
         return mj_model
     mjx_model = copy.deepcopy(mj_model)
-    mjx_model.opt.ls_iterations = MJX_LS_ITERATIONS[name]
+    for key, value in options.items():
+        setattr(mjx_model.opt, key, value)
     return mjx_model
+
+
+def _with_mjx_options(sha256: str, table: dict) -> str:
+    """The model's identity (datasets, learned pre-conditions, cached programs) covers what
+    MJX simulates too: NAME.json's `mjx_options`, where it has any."""
+    options = table.get("mjx_options")
+    if not options:
+        return sha256
+    return hashlib.sha256((sha256 + json.dumps(options, sort_keys=True)).encode()).hexdigest()
 
 
 def _points(mj_model: mujoco.MjModel, geoms) -> tuple[np.ndarray, np.ndarray]:
