@@ -300,11 +300,18 @@ class Sampler:
             done = (outcome != RUNNING) & (lane.slot >= 0)
             write = lambda cond, arr, val: arr.at[  # noqa: E731
                 jnp.where(cond, slot, n)].set(val, mode="drop")
-            results = _Results(write(at_start & (lane.slot >= 0), results.x, x),
-                               write(done, results.outcome, outcome),
-                               write(done, results.steps, steps),
-                               write(done, results.force, lane.force))
-            new_lane, next_slot = self._refill(params, starts, new_lane, done, next_slot, index)
+            starting = at_start & (lane.slot >= 0)
+            # Samples start and end on few steps: the writes and the refill, which touch
+            # every lane's whole state, run only on those (the same bits either way).
+            results = jax.lax.cond(jnp.any(starting), lambda r: r._replace(
+                x=write(starting, r.x, x)), lambda r: r, results)
+            results = jax.lax.cond(jnp.any(done), lambda r: r._replace(
+                outcome=write(done, r.outcome, outcome), steps=write(done, r.steps, steps),
+                force=write(done, r.force, lane.force)), lambda r: r, results)
+            new_lane, next_slot = jax.lax.cond(
+                jnp.any(done),
+                lambda lane_, slot_: self._refill(params, starts, lane_, done, slot_, index),
+                lambda lane_, slot_: (lane_, slot_), new_lane, next_slot)
             return i + 1, new_lane, next_slot, results
 
         _, lane, next_slot, results = jax.lax.while_loop(
