@@ -222,6 +222,15 @@ def sampler_rows() -> tuple[list[str], dict | None]:
     return rows, env
 
 
+def _sampler_work(env: dict | None) -> str:
+    """How many starts the sampler benchmark labelled, and in what chunks."""
+    if env is None:
+        return ""
+    counts = sorted({m["n"] for m in env["results"]["models"]})
+    chunk = env["results"]["sampler_config"]["chunk_size"]
+    return f", {' / '.join(f'{n:,}' for n in counts)} per model in chunks of {chunk:,}"
+
+
 def svm_rows() -> tuple[list[str], dict | None]:
     env = _read("svm")
     if env is None:
@@ -418,7 +427,8 @@ def readme_block() -> str:
              "", *SUPERVISOR_HEAD, *sup, "",
              *walk, *stunt, *repertoire_lines(readme=True), *getup_lines("planar"),
              *getup_lines("skeleton"),
-             "Sampler throughput, balance on identical perturbed starts (steps/s). MJX "
+             f"Sampler throughput (steps/s), balance on identical perturbed starts"
+             f"{_sampler_work(samp_env)}. MJX "
              "simulates only the contact pairs of the geoms a controller may touch the ground "
              "with while it is sampled (balance: its feet); the column \"every contact pair\" "
              "is the same sampling with all of them:", "",

@@ -13,7 +13,7 @@ It records steps/s and labelled samples/s, the ratio MJX / MuJoCo C, label agree
 and cold and warm (cached) start-up times in fresh processes: seconds from the process's
 first line until the sampler is ready, and until its first 64 labels are back.
 
-    python benchmarks/sampler.py [--n-planar 1024] [--n-skeleton 512] [--skip-startup]
+    python benchmarks/sampler.py [--n-planar 2048] [--n-skeleton 2048] [--skip-startup]
 
 Writes benchmarks/results/sampler.json and prints a table.
 """
@@ -42,11 +42,11 @@ import numpy as np
 from controllers import make_controller
 from mjx_compose import physics, sensors as sensing
 from mjx_compose.rollout import initial_memory
-from mjx_compose.sampler import (DIVERGED, FAILURE, RUNNING, SUCCESS, Params, SamplerConfig,
-                                 Sampler, random_perturbation)
+from mjx_compose.sampler import (DIVERGED, FAILURE, RUNNING, SUCCESS, Params, Sampler,
+                                 default_config, random_perturbation)
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "sampler.json"
-CONFIG = SamplerConfig(chunk_size=1024)
+CONFIG = default_config()  # the chunk a user's `sample` runs
 SEED = 0
 
 
@@ -54,7 +54,7 @@ def mjx_run(model, ctrl, n, devices, every_contact=False):
     """Labels n samples with the MJX sampler; returns outcomes, work steps and wall time."""
     sampler = Sampler(model, ctrl, CONFIG.chunk_size, devices=devices,
                       every_contact=every_contact)
-    sampler.run(np.arange(min(n, CONFIG.chunk_size)), CONFIG, SEED + 1)  # compile / warm up
+    sampler.run(np.arange(64), CONFIG, SEED + 1)  # compile / warm up: one program for any chunk
     start = time.perf_counter()
     parts = [sampler.run(np.arange(s, min(s + CONFIG.chunk_size, n)), CONFIG, SEED)
              for s in range(0, n, CONFIG.chunk_size)]
@@ -233,7 +233,7 @@ def bench_model(name: str, n: int, skip_startup: bool) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--n-planar", type=int, default=2048)
-    parser.add_argument("--n-skeleton", type=int, default=1024)
+    parser.add_argument("--n-skeleton", type=int, default=2048)
     parser.add_argument("--skip-startup", action="store_true")
     parser.add_argument("--startup-probe")
     args = parser.parse_args()
