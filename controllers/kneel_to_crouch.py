@@ -31,10 +31,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from controllers import poses
-from controllers.prone_to_kneel import kneeling
-from mjx_compose import fused
+from controllers.frontal import FrontalBalance, FrontalConfig
 from controllers.fsm import PoseController, PoseFSM
 from controllers.margins import ankle_com_offset, both_feet_down, sign_margin
+from controllers.prone_to_kneel import kneeling
+from mjx_compose import fused
 from mjx_compose.sensors import heading_frame
 
 
@@ -55,6 +56,9 @@ class KneelToCrouchConfig:
     squat: tuple = (-135.5, 162.0, -37.3, 22.0, 50.1, -22.6)
     durations: tuple = (0.333, 0.58, 0.409)  # s in tuck, sit_back, squat
     blends: tuple = (0.266, 0.34, 0.51, 0.38)  # s to blend into each pose
+    # The skeleton: the thighs stay spread in the tuck and the sit-back, and the roll
+    # steers thighs and arms until the squat is held (controllers/frontal.py).
+    frontal: FrontalConfig = FrontalConfig(hip_gain_deg=120.0)
 
 
 POSE_JOINTS = ("hip", "knee", "ankle", "shoulder", "elbow", "waist")
@@ -92,7 +96,10 @@ class KneelToCrouch(PoseController):
                                  for p in (c.tuck, c.sit_back, c.squat))
         kp = model.per_joint(dict(poses.GROUND_KP, ankle=150))
         kd = model.per_joint(dict(poses.GROUND_KD, ankle=12))
-        self.fsm = PoseFSM([tuck, sit_back, squat, poses.crouch_pose(model)], kp, kd,
+        self.frontal = FrontalBalance(model, c.frontal, spread_phases=(0, 1),
+                                      steered_phases=(0, 1, 2, 3))
+        path = self.frontal.spread([tuck, sit_back, squat, poses.crouch_pose(model)])
+        self.fsm = PoseFSM(path, kp, kd,
                            [*c.durations, 10.0], blend=list(c.blends))
         self._ankles = np.array(model.flexion_indices("ankle"))
 
@@ -106,8 +113,9 @@ class KneelToCrouch(PoseController):
         c = self.config
         offset = ankle_com_offset(sensors, c.ankle_com_gain, c.ankle_velocity_gain, c.com_ahead)
         feet_flat = memory.phase >= 2
-        return command._replace(target=jnp.where(
+        command = command._replace(target=jnp.where(
             feet_flat, fused.add_at(command.target, self._ankles, offset), command.target))
+        return self.frontal.adjust(command, sensors, memory.phase)
 
     def expected(self, sensors, state, memory):
         c = sensors.contacts

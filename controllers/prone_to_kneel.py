@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from controllers import poses
+from controllers.frontal import FrontalBalance, FrontalConfig
 from controllers.fsm import PoseController, PoseFSM
 from controllers.margins import horizontal, soft_min
 from mjx_compose.sensors import heading_frame
@@ -55,6 +56,9 @@ class ProneToKneelConfig:
     push_onto_knees: tuple = (-87, 165, -33, 86, 15, 5)
     pike_durations: tuple = (0.52, 0.87, 1.45, 1.08)  # s in each
     pike_blends: tuple = (0.1, 0.63, 0.11, 0.59, 0.4)  # s to blend into each, and the kneel
+    # The skeleton's hands path from the push up to the kneel: thighs and arms spread, the
+    # roll steering them (controllers/frontal.py; docs/tuning.md).
+    frontal: FrontalConfig = FrontalConfig(hip_spread_deg=20.0, shoulder_spread_deg=15.0)
 
 
 PIKE_POSES = ("pike", "gather", "hands_under", "push_onto_knees")
@@ -115,7 +119,11 @@ class ProneToKneel(PoseController):
         pike_path = [model.pose(dict(zip(POSE_JOINTS, getattr(c, n)))) for n in PIKE_POSES]
         kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
         kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
-        self.fsm = PoseFSM([hands, push, knees, kneel, *pike_path, kneel], kp, kd,
+        # The hands path's push, knees and kneel are spread and steered (not yet the pike's).
+        self.frontal = FrontalBalance(model, c.frontal, spread_phases=(1, 2, 3),
+                                      steered_phases=(1, 2, 3))
+        path = self.frontal.spread([hands, push, knees, kneel, *pike_path, kneel])
+        self.fsm = PoseFSM(path, kp, kd,
                            [0.4, 0.6, 0.8, np.inf, *c.pike_durations, 10.0],
                            blend=[0.3, 0.5, 0.6, 0.3, *c.pike_blends])
         self.pike_phase = 4  # the first pose of the pike path
@@ -129,6 +137,9 @@ class ProneToKneel(PoseController):
         arms_down = ((jnp.mean(angles[self._shoulders]) < self.config.arms_down_below_deg)
                      & (jnp.mean(angles[self._elbows]) < self.config.elbows_straight_below_deg))
         return self.fsm.init_memory(joint_angles, jnp.where(arms_down, self.pike_phase, 0))
+
+    def adjust(self, command, sensors, state, memory):
+        return self.frontal.adjust(command, sensors, memory.phase)
 
     def pre(self, sensors, state):
         c = self.config

@@ -56,6 +56,42 @@ def test_the_skeleton_gets_up_from_lying_turned_a_radian_from_the_world_axes(
     assert chain[:4] == [first, "kneel-to-crouch", "crouch-to-stand", "balance"]
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("roll_deg", [1.5, -2.0])
+def test_the_skeleton_gets_up_from_lying_face_down_rolled_a_few_degrees(skeleton, roll_deg):
+    """An exactly symmetric start hides a get-up that falls onto its side: rolled a few
+    degrees, the sagittal poses alone toppled it sideways as the knees came under it."""
+    names = controller_names("skeleton")
+    supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
+    angles = poses.prone_pose(skeleton)
+    qpos = poses.placed_qpos(skeleton, angles, np.pi / 2, roll=np.deg2rad(roll_deg))
+    supervisor.reset(*poses.settled_state(skeleton, qpos, angles))
+    balanced, _ = run_until_balanced(supervisor, 10.0, 0.5)
+    chain = [link["controller"] for link in supervisor.record.chain()]
+    assert balanced, chain
+    assert chain[:4] == ["prone-to-kneel", "kneel-to-crouch", "crouch-to-stand", "balance"]
+
+
+def test_rolling_toward_a_side_reaches_that_sides_thigh_and_arm_out(skeleton, planar):
+    from controllers.frontal import FrontalBalance, FrontalConfig
+    from mjx_compose.physics import Command
+
+    frontal = FrontalBalance(skeleton, FrontalConfig(), (), (0,))
+    zero = np.zeros(skeleton.nu, np.float32)
+    command = Command(zero, zero, zero, zero)
+    qpos, _ = poses.kneel_state(skeleton)
+    mujoco.mju_mulQuat(qpos[3:7], [np.cos(0.1), np.sin(0.1), 0.0, 0.0], qpos[3:7].copy())
+    sensors = _sensors(skeleton, qpos)  # kneeling, rolled 0.2 rad right: the left side up
+    target = np.asarray(frontal.adjust(command, sensors, 0).target)
+    hip = {s: target[skeleton.actuator_index(f"hip_y_{s}")] for s in "lr"}
+    shoulder = {s: target[skeleton.actuator_index(f"shoulder_z_{s}")] for s in "lr"}
+    assert hip["r"] < 0 < hip["l"]  # the right thigh abducts (hip_y < 0), the left comes in
+    assert shoulder["l"] < 0 < shoulder["r"]  # the right arm abducts (shoulder_z > 0)
+    assert not np.any(np.asarray(frontal.adjust(command, sensors, 1).target))  # not steered
+    assert FrontalBalance(planar, FrontalConfig(), (0,), (0,)).adjust(command, sensors, 0) \
+        is command
+
+
 def test_the_seed_turns_a_lying_skeleton_and_the_planar_robot_keeps_facing_x(skeleton, planar):
     from mjx_compose.app.scenarios import lying_heading, start_state
 
