@@ -1,7 +1,8 @@
-"""A figure's get-up scenarios over many seeds: lying face down or face up at rest (the
-skeleton facing the way the seed draws, `scenarios.lying_heading`), within 10 s; and lying
-where a fall left it (`getup-random`: pushed over in a direction the seed draws, only
-`default` acting), within 15 s. The skeleton also lies face down or up rolled 1-5 degrees
+"""A figure's get-up scenarios over many seeds: lying face down at rest (the skeleton
+facing the way the seed draws, `scenarios.lying_heading`), within 10 s; face up at rest,
+within 15 s (the skeleton rolls onto its front first); and lying where a fall left it
+(`getup-random`: pushed over in a direction the seed draws, only `default` acting), within
+15 s. The skeleton also lies face down or up rolled 1-5 degrees
 about its long axis (the seed draws the roll): a get-up that only works from a start that is
 exactly symmetric fails there. How often it ends upright and balanced, and how long it
 takes; the supervisor's real-time factor, and the same work's physics alone in MuJoCo C
@@ -25,8 +26,8 @@ import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
 import numpy as np
 from controllers import make_controller, poses
 from controllers.registry import automatic_names
-from mjx_compose.app.scenarios import (GETUP_RANDOM_SECONDS, lying_heading,
-                                       run_until_balanced, start_state)
+from mjx_compose.app.scenarios import (GETUP_RANDOM_SECONDS, GETUP_SUPINE_SECONDS,
+                                       lying_heading, run_until_balanced, start_state)
 from mjx_compose.model import load_model
 from mjx_compose.physics import turned
 from mjx_compose.supervisor import Supervisor
@@ -34,8 +35,9 @@ from supervisor import physics_peer
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 HOLD = 0.5
-SECONDS = {"getup-prone": 10.0, "getup-supine": 10.0, "getup-prone-rolled": 10.0,
-           "getup-supine-rolled": 10.0, "getup-random": GETUP_RANDOM_SECONDS}
+SECONDS = {"getup-prone": 10.0, "getup-supine": GETUP_SUPINE_SECONDS,
+           "getup-prone-rolled": 10.0, "getup-supine-rolled": GETUP_SUPINE_SECONDS,
+           "getup-random": GETUP_RANDOM_SECONDS}
 SCENARIOS = tuple(SECONDS)
 ROLL_DEG = (1.0, 5.0)
 

@@ -14,6 +14,7 @@ from controllers.lie_flat import LieFlat
 from controllers.plunge_and_roll import PlungeAndRoll
 from controllers.prone_to_kneel import ProneToKneel
 from controllers.protective_step import ProtectiveStep
+from controllers.roll_over import RollOver
 from controllers.sit_to_crouch import SitToCrouch
 from controllers.stand_to_sit import StandToSit
 from controllers.supine_to_kneel import SupineToKneel
@@ -30,10 +31,10 @@ REGISTRY: dict[str, dict[str, type]] = {
                "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch,
                "plunge-and-roll": PlungeAndRoll},
     # The skeleton's get-up plays the planar poses in its heading frame
-    # (`sensors.heading_frame`), after lie-flat where a fall left it rolled onto a side.
+    # (`sensors.heading_frame`), after lie-flat where a fall left it rolled onto a side;
+    # lying face up it rolls over onto its front instead of rolling back over its head.
     "skeleton": {"default": DefaultController, "balance": BalanceController,
-                 "lie-flat": LieFlat,
-                 "prone-to-kneel": ProneToKneel, "supine-to-kneel": SupineToKneel,
+                 "lie-flat": LieFlat, "roll-over": RollOver, "prone-to-kneel": ProneToKneel,
                  "kneel-to-crouch": KneelToCrouch, "crouch-to-stand": CrouchToStand},
 }
 

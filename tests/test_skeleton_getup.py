@@ -40,20 +40,20 @@ def test_the_planar_robots_sensors_are_their_own_heading_frame(planar):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("face_down, first", [(True, "prone-to-kneel"),
-                                               (False, "supine-to-kneel")])
+@pytest.mark.parametrize("face_down, first", [(True, []), (False, ["roll-over"])])
 def test_the_skeleton_gets_up_from_lying_turned_a_radian_from_the_world_axes(
         skeleton, face_down, first):
     """Turned 1 rad, the hands pushed along a diagonal of the floor's axes: with a
-    pyramidal friction cone they slid and the figure rolled onto its side."""
+    pyramidal friction cone they slid and the figure rolled onto its side. Face up, it
+    rolls over onto its front first."""
     names = controller_names("skeleton")
     supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
     qpos, qvel = poses.lying_state(skeleton, face_down=face_down)
     supervisor.reset(turned(skeleton, qpos, 1.0), qvel)
-    balanced, _ = run_until_balanced(supervisor, 10.0, 0.5)
+    balanced, _ = run_until_balanced(supervisor, 15.0, 0.5)
     chain = [link["controller"] for link in supervisor.record.chain()]
     assert balanced, chain
-    assert chain[:4] == [first, "kneel-to-crouch", "crouch-to-stand", "balance"]
+    assert chain == [*first, "prone-to-kneel", "kneel-to-crouch", "crouch-to-stand", "balance"]
 
 
 @pytest.mark.slow

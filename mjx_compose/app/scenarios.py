@@ -64,6 +64,8 @@ STUNT_RANGES = {"seat_height": (0.40, 0.43), "chair_gap": (0.15, 0.25),
                 "stairs_distance": (2.0, 3.0), "stair_steps": (3, 5), "stair_rise": (0.12, 0.18)}
 STUNT_SECONDS = 35.0
 GETUP_RANDOM_SECONDS = 15.0
+# Lying face up the skeleton first rolls over onto its front (about 5 s).
+GETUP_SUPINE_SECONDS = 15.0
 FALL_PUSH_N, FALL_SETTLE_SECONDS = (300.0, 450.0), 4.0  # getup-random's fall
 PLUNGE_SECONDS = 12.0
 # The walk scenario's default length: the distance at this slow a pace, and time to stop.
@@ -424,8 +426,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         raise UserError(f"--walk-distance must be a positive number, got {walk_distance}")
     if seconds is None:
         seconds = {"walk": walk_distance_seconds(walk_distance), "plunge": PLUNGE_SECONDS,
-                   "stunt": STUNT_SECONDS, "getup-random": GETUP_RANDOM_SECONDS
-                   }.get(scenario, 10.0)
+                   "stunt": STUNT_SECONDS, "getup-random": GETUP_RANDOM_SECONDS,
+                   "getup-supine": GETUP_SUPINE_SECONDS}.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
     names = controller_names(model_name)
@@ -625,8 +627,8 @@ def describe(result: dict) -> str:
             lines.append("fell on the way (the pelvis came below "
                          f"{FALLEN_PELVIS_HEIGHT} m)")
     if result["model"] == "skeleton":
-        lines.append("(the skeleton's repertoire so far: balance, default and the get-up; "
-                     "it does not step or fall yet)")
+        lines.append("(the skeleton's repertoire so far: balance, default and the get-up, "
+                     "rolling over from its back; it does not step or fall yet)")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:
