@@ -323,6 +323,24 @@ def getup_lines(model: str) -> list[str]:
             + "; ".join(parts) + "." + _getup_speed(r, model), ""]
 
 
+def skeleton_push_lines() -> list[str]:
+    env = _read("supervisor_skeleton")
+    if env is None:
+        return []
+    r = env["results"]
+    bands = r["manual"]["bands"]
+    b = next(iter(bands.values()))
+    ranges = ", ".join(f"{name} {lo:g}-{hi:g} N" for name, (lo, hi) in
+                       ((n, v["force_range_n"]) for n, v in bands.items()))
+    recovered = " / ".join(f"{_pct(v['recovered_fraction'])}%" for v in bands.values())
+    return [f"Pushed from a direction drawn uniformly on the circle ({b['runs']} 0.2 s pushes "
+            f"per band, seeds {b['seeds'][0]}-{b['seeds'][1]}, no tuning looked at: {ranges}; "
+            f"`mjx-compose run --model skeleton --scenario push-recovery`), the skeleton ended "
+            f"upright and balanced within {r['seconds']:g} s in {recovered} "
+            f"({' / '.join(bands)}): it has no protective step or fall yet, so a push balance "
+            "cannot hold fells it limp and the get-up brings it back.", ""]
+
+
 def _getup_speed(r: dict, model: str) -> str:
     peer = r.get("physics_peer")
     if peer is None:
@@ -426,7 +444,7 @@ def readme_block() -> str:
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
              *walk, *stunt, *repertoire_lines(readme=True), *getup_lines("planar"),
-             *getup_lines("skeleton"),
+             *getup_lines("skeleton"), *skeleton_push_lines(),
              f"Sampler throughput (steps/s), balance on identical perturbed starts"
              f"{_sampler_work(samp_env)}. MJX "
              "simulates only the contact pairs of the geoms a controller may touch the ground "
@@ -442,7 +460,8 @@ def readme_block() -> str:
              "runs/planar-learned`, `python benchmarks/label_noise.py --learned "
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
              "`python benchmarks/repertoire.py`, `python benchmarks/getup.py --model planar` "
-             "and `--model skeleton`, "
+             "and `--model skeleton`, `python benchmarks/supervisor.py --model skeleton "
+             "--first-seed 9000 --variants manual`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
@@ -479,7 +498,9 @@ def results_page() -> str:
            "speeds as ratios against the peer run in the same script on the same machine.", ""]
     for name, title in (("supervisor", "Push recovery, the benchmark's pushes (seeds 0-99)"),
                         ("supervisor_2000", "Push recovery, pushes no tuning, harvest or "
-                                            "training looked at")):
+                                            "training looked at"),
+                        ("supervisor_skeleton", "The skeleton's push recovery, directions "
+                                                "uniform")):
         rows, env = supervisor_rows(name)
         if env is None:
             continue
@@ -491,6 +512,12 @@ def results_page() -> str:
                 out.append(f"- {label}: one tick {r['tick_us']} us, one bid {r['bid_us']} us; "
                            f"MuJoCo C alone on the same run, real-time factor "
                            f"{r['mujoco_c_real_time_factor']}")
+        if name == "supervisor_skeleton":
+            bands = env["results"]["manual"]["bands"]
+            out += ["", "Its most frequent chains, per band:", ""]
+            out += [f"- {band}: " + "; ".join(f"{count} x {chain}" for chain, count in
+                                            b["top_chains"].items())
+                    for band, b in bands.items()]
         out.append("")
     rows, env = walk_rows()
     if env is not None:

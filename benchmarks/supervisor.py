@@ -1,20 +1,26 @@
-"""Push-recovery under the supervisor: how often the planar robot ends upright and balanced,
-by push band, with manual pre-conditions (and, given learned ones, with them where their
-data reaches, and with them alone: `learned-only`); the real-time factor,
-the cost of one tick and of the bid inside it, and the same run's physics alone in
-MuJoCo C (`mujoco.rollout`) as the peer. Writes benchmarks/results/supervisor.json.
+"""Push-recovery under the supervisor: how often a figure ends upright and balanced, by push
+band (the planar robot pushed forward or backward, the skeleton in any horizontal
+direction), with manual pre-conditions (and, given learned ones, with them where their
+data reaches, and with them alone: `learned-only`); the real-time factor, the cost of one
+tick and of the bid inside it, and the same run's physics alone in MuJoCo C
+(`mujoco.rollout`) as the peer. Writes benchmarks/results/supervisor.json
+(supervisor_skeleton.json for the skeleton).
 
     python benchmarks/supervisor.py [--runs 100] [--preconditions runs/planar-learned/preconditions]
         [--variants manual,learned,learned-only]
     # pushes the controllers were never tuned on (the default seeds 0-99 were looked at):
     python benchmarks/supervisor.py --first-seed 2000 --out benchmarks/results/supervisor_2000.json
+    # the skeleton (supervisor_skeleton.json), on pushes no tuning looked at:
+    python benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants manual
 
 A run stops early once balance has held the figure with its manual pre-conditions true
-for 0.5 s after the push; otherwise it lasts 10 s. The manual ones (upright, both feet
-down, COM inside the support, slow) are the physical test in both kinds of run, so a
-learned balance pre-condition does not grade its own runs. The real-time factor counts
-stepping only (the one compile per supervisor is excluded and reported separately, and
-2 s of standing after it run untimed: the first steps after a compile run slower).
+for 0.5 s after the push; otherwise it lasts 10 s (the skeleton: 20 s, for it has no
+protective step or fall yet and a push that fells it must be got up from). The manual ones
+(upright, both feet down, COM inside the support, slow) are the physical test in both
+kinds of run, so a learned balance pre-condition does not grade its own runs. The
+real-time factor counts stepping only (the one compile per supervisor is excluded and
+reported separately, and 2 s of standing after it run untimed: the first steps after a
+compile run slower). The skeleton's seeds 0-99 were not looked at while tuning it.
 """
 
 from __future__ import annotations
@@ -37,13 +43,15 @@ from mjx_compose.app.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, pe
 from mjx_compose.supervisor import Supervisor, SupervisorConfig
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "supervisor.json"
-SECONDS, HOLD = 10.0, 0.5
+SECONDS = {"planar": 10.0, "skeleton": 20.0}
+HOLD = 0.5
 WARM_SECONDS = 2.0
 
 
 def recover(supervisor: Supervisor, model, force: float, direction: float) -> tuple[bool, float]:
     supervisor.reset(*poses.standing_state(model))
-    return run_until_balanced(supervisor, SECONDS, HOLD, pelvis_push(model, force, direction),
+    return run_until_balanced(supervisor, SECONDS[model.name], HOLD,
+                              pelvis_push(model, force, direction),
                               after=PUSH_START + PUSH_DURATION)
 
 
@@ -149,7 +157,10 @@ def main() -> None:
     parser.add_argument("--preconditions", help="folder of learned pre-conditions")
     parser.add_argument("--first-seed", type=int, default=0,
                         help="pushes from seeds FIRST.. (e.g. 2000: pushes no tuning saw)")
-    parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    parser.add_argument("--model", choices=("planar", "skeleton"), default="planar")
+    parser.add_argument("--out", type=pathlib.Path, default=None,
+                        help="default: benchmarks/results/supervisor.json "
+                             "(supervisor_skeleton.json for the skeleton)")
     parser.add_argument("--variants", default="manual,learned,learned-only",
                         help="which of manual, learned (manual answers outside the learned "
                         "data), learned-only to run")
@@ -158,9 +169,11 @@ def main() -> None:
     unknown = set(wanted) - {"manual", "learned", "learned-only"}
     if unknown:
         parser.error(f"unknown variants: {', '.join(sorted(unknown))}")
-    model = load_model("planar")
-    names = controller_names("planar")
-    results = {"model": "planar", "seconds": SECONDS, "push_seconds": PUSH_DURATION,
+    model = load_model(args.model)
+    names = controller_names(args.model)
+    out = args.out or RESULTS.with_name("supervisor.json" if args.model == "planar"
+                                        else f"supervisor_{args.model}.json")
+    results = {"model": args.model, "seconds": SECONDS[args.model], "push_seconds": PUSH_DURATION,
                "learn": envelope.learn_summary(args.preconditions)}
     variants = {"manual": ({}, "manual")}
     if args.preconditions:
@@ -184,8 +197,8 @@ def main() -> None:
         print(f"   one bid {r['bid_us']} us, one tick {r['tick_us']} us; MuJoCo C alone on the "
               f"same run: real-time factor {r['mujoco_c_real_time_factor']} (supervisor / C: "
               f"{r['supervisor_over_mujoco_c']})")
-    envelope.write(args.out, "supervisor", results)
-    print(f"wrote {args.out}")
+    envelope.write(out, "supervisor", results)
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -5,8 +5,8 @@ down or face up, or on its side; neither get-up starts from there. Arms spread o
 sides and legs apart (a star) make that rest unstable: the figure rolls flat onto its
 front or back, whichever is nearer, and holds the star, whose wide base keeps it flat
 (bringing the hands in to the shoulders instead rolls a face-down figure back onto its
-side). The get-ups start from the star: prone-to-kneel's pike path and supine-to-kneel
-blend out of it. The planar robot cannot roll; this is the skeleton's controller.
+side). The get-ups start from the star: prone-to-kneel's pike path and roll-over blend
+out of it. The planar robot cannot roll; this is the skeleton's controller.
 
 Pre-conditions: lying (pelvis lower than `max_height`), nearly at rest (COM speed under
   `max_speed`), the pelvis rolled more than `min_roll_deg` onto a side (its lateral axis

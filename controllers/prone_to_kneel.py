@@ -16,8 +16,10 @@ Post-conditions (`kneeling`): a knee and a hand on the ground, head and torso of
   pelvis between 0.4 and 0.7 m, pelvis pitched forward between 45 and 85 degrees, COM
   higher than 0.36 m and slower than 0.1 m/s.
 Expected performance: the pelvis does not roll onto its back (facing stays downward of
-  horizontal) and the kneel is reached within `time_limit` seconds (`pike_time_limit` on
-  the pike path).
+  horizontal) or onto a side (rolled less than `max_roll_deg`: the skeleton's pike path
+  can topple sideways, and lie-flat then gets it flat at once instead of at the time
+  limit), and the kneel is reached within `time_limit` seconds (`pike_time_limit` on the
+  pike path).
 Nominal state: lying prone at rest, hands near the shoulders (`poses.lying_state`).
 """
 
@@ -31,6 +33,7 @@ import numpy as np
 from controllers import poses
 from controllers.frontal import FrontalBalance, FrontalConfig
 from controllers.fsm import PoseController, PoseFSM
+from controllers.lie_flat import roll
 from controllers.margins import horizontal, soft_min
 from mjx_compose.sensors import heading_frame
 
@@ -40,6 +43,7 @@ class ProneToKneelConfig:
     max_face_angle_deg: float = 35.0
     max_height: float = 0.35  # m, pelvis
     max_speed: float = 0.3
+    max_roll_deg: float = 60.0
     time_limit: float = 4.0
     pike_time_limit: float = 5.5  # s: the pike path reaches the kneel in about 4.7
     # The pike path is for straight arms along the body (a limp fall: shoulders about -3,
@@ -151,7 +155,8 @@ class ProneToKneel(PoseController):
     def expected(self, sensors, state, memory):
         c = self.config
         limit = jnp.where(memory.phase >= self.pike_phase, c.pike_time_limit, c.time_limit)
-        return (sensors.facing[2] < 0.2) & (memory.elapsed < limit)
+        upright_roll = jnp.abs(roll(sensors)) < np.sin(np.deg2rad(c.max_roll_deg))
+        return (sensors.facing[2] < 0.2) & upright_roll & (memory.elapsed < limit)
 
     def nominal_state(self, model=None):
         return poses.lying_state(model or self.model, face_down=True)

@@ -118,3 +118,18 @@ def test_getup_random_starts_lying_still_where_a_fall_left_it(planar):
     again, _ = start_state(planar, "getup-random", 5)
     np.testing.assert_array_equal(again, qpos)
     assert not np.array_equal(start_state(planar, "getup-random", 6)[0], qpos)
+
+
+@pytest.mark.parametrize("roll_deg, failing", [(10.0, False), (70.0, True)])
+def test_prone_to_kneel_fails_once_the_figure_has_toppled_onto_a_side(skeleton, roll_deg,
+                                                                      failing):
+    """The pike path can topple the skeleton onto its side; saying so at once lets lie-flat
+    take over instead of waiting out the time limit."""
+    from controllers.lie_flat import rolled_state
+    from mjx_compose.physics import State
+
+    qpos, qvel = rolled_state(skeleton, roll_deg)
+    controller = make_controller(skeleton, "prone-to-kneel")
+    state = State(qpos.astype(np.float32), qvel.astype(np.float32), np.float32(0))
+    memory = controller.init_memory()
+    assert bool(controller.expected(_sensors(skeleton, qpos), state, memory)) is not failing

@@ -23,6 +23,7 @@ import json
 import multiprocessing
 
 import numpy as np
+from pose_player import play_phases
 from random_search import one_plus_one
 
 RANGE_DEG = {"hip": (-165, 45), "knee": (0, 165), "ankle": (-45, 50),
@@ -98,34 +99,19 @@ def play(config: dict, start) -> tuple[bool, float]:
     phases.append((poses.kneel_pose(model), np.inf, 0.4))
     kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
     kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
-    lo, hi = model.joint_range[:, 0], model.joint_range[:, 1]
     data = mujoco.MjData(mj)
     data.qpos[:], data.qvel[:] = start
     mujoco.mj_forward(mj, data)
-    k, phase_time, begin, nearest = 0, 0.0, data.qpos[model.actuated_qpos].copy(), -1.0
-    for step in range(int(_WORKER["seconds"] / model.dt)):
-        pose, duration, blend = phases[k]
-        target = begin + min(phase_time / blend, 1.0) * (pose - begin)
-        q, qd = data.qpos[model.actuated_qpos], data.qvel[model.actuated_dofs]
-        data.ctrl[:] = np.clip(kp * (target - q) - kd * qd, -model.torque_limit,
-                               model.torque_limit)
-        below = np.clip(lo - q, 0, np.deg2rad(4.5))
-        above = np.clip(q - hi, 0, np.deg2rad(4.5))
-        spring = lambda v: 10.0 * np.expm1(np.rad2deg(v))  # noqa: E731 (physics.py's)
-        data.qfrc_applied[:] = 0
-        data.qfrc_applied[model.actuated_dofs] = (spring(below) - spring(above)
-                                                  - np.where((q < lo) | (q > hi), 2.0 * qd, 0))
-        mujoco.mj_step(mj, data)
-        phase_time += model.dt
-        if phase_time >= duration and k < len(phases) - 1:
-            k, phase_time, begin = k + 1, 0.0, data.qpos[model.actuated_qpos].copy()
+    nearest = [-1.0]
+
+    def on_step(step, data) -> bool:
         mujoco.mj_forward(mj, data)
         if step % 10 == 0:
-            nearest = max(nearest, _near_kneel(data))
-        if step > 10 and bool(_WORKER["kneeling"](data.sensordata.astype(np.float32))):
-            break
-    else:
-        return False, (nearest + 1) / 2
+            nearest[0] = max(nearest[0], _near_kneel(data))
+        return step > 10 and bool(_WORKER["kneeling"](data.sensordata.astype(np.float32)))
+
+    if not play_phases(model, data, phases, kp, kd, _WORKER["seconds"], on_step):
+        return False, (nearest[0] + 1) / 2
     kneel = data.qpos[model.actuated_qpos].copy()
     supervisor = _WORKER["supervisor"]
     supervisor.reset(data.qpos.copy(), data.qvel.copy())
