@@ -38,13 +38,13 @@ import jax
 from controllers import make_controller, poses
 from controllers.registry import controller_names
 from mjx_compose.model import load_model
-from mjx_compose.app.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_START, pelvis_push,
-                                   load_preconditions, random_push, run_until_balanced)
+from mjx_compose.app.scenarios import (PUSH_BANDS, PUSH_DURATION, PUSH_RECOVERY_SECONDS,
+                                       PUSH_START, load_preconditions, pelvis_push,
+                                       random_push, run_until_balanced)
 from mjx_compose.supervisor import Supervisor, SupervisorConfig
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "supervisor.json"
-SECONDS = {"planar": 10.0, "skeleton": 20.0}
-HOLD = 0.5
+SECONDS, HOLD = PUSH_RECOVERY_SECONDS, 0.5
 WARM_SECONDS = 2.0
 
 

@@ -66,6 +66,9 @@ STUNT_SECONDS = 35.0
 GETUP_RANDOM_SECONDS = 15.0
 # Lying face up the skeleton first rolls over onto its front (about 5 s).
 GETUP_SUPINE_SECONDS = 15.0
+# A push the skeleton's balance cannot hold fells it (it has no protective step or fall
+# yet), and getting up takes 10-15 s.
+PUSH_RECOVERY_SECONDS = {"planar": 10.0, "skeleton": 20.0}
 FALL_PUSH_N, FALL_SETTLE_SECONDS = (300.0, 450.0), 4.0  # getup-random's fall
 PLUNGE_SECONDS = 12.0
 # The walk scenario's default length: the distance at this slow a pace, and time to stop.
@@ -427,7 +430,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     if seconds is None:
         seconds = {"walk": walk_distance_seconds(walk_distance), "plunge": PLUNGE_SECONDS,
                    "stunt": STUNT_SECONDS, "getup-random": GETUP_RANDOM_SECONDS,
-                   "getup-supine": GETUP_SUPINE_SECONDS}.get(scenario, 10.0)
+                   "getup-supine": GETUP_SUPINE_SECONDS,
+                   "push-recovery": PUSH_RECOVERY_SECONDS[model_name]}.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
     names = controller_names(model_name)
