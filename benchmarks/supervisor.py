@@ -20,7 +20,7 @@ protective step or fall yet and a push that fells it must be got up from). The m
 kinds of run, so a learned balance pre-condition does not grade its own runs. The
 real-time factor counts stepping only (the one compile per supervisor is excluded and
 reported separately, and 2 s of standing after it run untimed: the first steps after a
-compile run slower). The skeleton's seeds 0-99 were not looked at while tuning it.
+compile run slower).
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ class RollOverConfig:
     max_height: float = 0.35  # m, pelvis
     max_speed: float = 0.3  # m/s, COM
     face_down_deg: float = 30.0
-    time_limit: float = 6.0  # s: the roll and the hands in take about 4.6
+    time_limit: float = 6.0  # s: the roll and the hands in take about 4.9
     # The roll's poses (degrees, in ROLL_JOINTS order, "near" the side it rolls onto) and
     # timings, found by a (1+1) search in MuJoCo C from lying face up flat and tilted 2-5
     # degrees toward the near side, arms by the sides and in the star (docs/tuning.md).

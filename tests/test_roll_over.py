@@ -53,12 +53,11 @@ def test_rolling_onto_the_left_side_is_the_right_side_roll_mirrored(skeleton):
     reach = default_config().reach
     right, left = side_pose(skeleton, reach, "r"), side_pose(skeleton, reach, "l")
     for joint, value in zip(ROLL_JOINTS, np.deg2rad(reach)):
-        if "_near" in joint or "_far" in joint:
-            near, far = joint.replace("_near", "_r"), joint.replace("_near", "_l")
-            if "_far" in joint:
-                near, far = joint.replace("_far", "_l"), joint.replace("_far", "_r")
-            assert right[skeleton.actuator_index(near)] == pytest.approx(value)
-            assert left[skeleton.actuator_index(far)] == pytest.approx(value)
+        if "_near" in joint or "_far" in joint:  # the actuator it names on either path
+            side_on_right, side_on_left = ("r", "l") if "_near" in joint else ("l", "r")
+            base = joint.replace("_near", "").replace("_far", "")
+            assert right[skeleton.actuator_index(f"{base}_{side_on_right}")] == pytest.approx(value)
+            assert left[skeleton.actuator_index(f"{base}_{side_on_left}")] == pytest.approx(value)
         else:  # the trunk's twist and side bend turn the other way, its flexion does not
             i, sign = skeleton.actuator_index(joint), -1 if joint in TWIST_JOINTS else 1
             assert right[i] == pytest.approx(value) and left[i] == pytest.approx(sign * value)
