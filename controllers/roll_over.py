@@ -100,7 +100,7 @@ def face_down_pose(model, arms: tuple, thighs_apart_deg: float) -> np.ndarray:
 class RollOver(PoseController):
     name = "roll-over"
     priority = 2.6  # below lie-flat (rolled onto a side), above the get-ups
-    time_limit = 6.0  # s alone (sampled): longer than the sampler's 4
+    time_limit = RollOverConfig.time_limit  # s alone (sampled): longer than the sampler's 4
 
     @staticmethod
     def default_config():
