@@ -337,8 +337,9 @@ def skeleton_push_lines() -> list[str]:
             f"per band, seeds {b['seeds'][0]}-{b['seeds'][1]}, no tuning looked at: {ranges}; "
             f"`mjx-compose run --model skeleton --scenario push-recovery`), the skeleton ended "
             f"upright and balanced within {r['seconds']:g} s in {recovered} "
-            f"({' / '.join(bands)}): it has no protective step or fall yet, so a push balance "
-            "cannot hold fells it limp and the get-up brings it back.", ""]
+            f"({' / '.join(bands)}): it has no protective step yet, so a push balance "
+            "cannot hold fells it (the fall turns it toward the fall and reaches with the "
+            "arms) and the get-up brings it back.", ""]
 
 
 def _getup_speed(r: dict, model: str) -> str:

@@ -14,8 +14,8 @@ tick and of the bid inside it, and the same run's physics alone in MuJoCo C
     python benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants manual
 
 A run stops early once balance has held the figure with its manual pre-conditions true
-for 0.5 s after the push; otherwise it lasts 10 s (the skeleton: 20 s, for it has no
-protective step or fall yet and a push that fells it must be got up from). The manual ones
+for 0.5 s after the push has ended; otherwise it lasts 10 s (the skeleton: 20 s, for it
+has no protective step yet and a push that fells it must be got up from). The manual ones
 (upright, both feet down, COM inside the support, slow) are the physical test in both
 kinds of run, so a learned balance pre-condition does not grade its own runs. The
 real-time factor counts stepping only (the one compile per supervisor is excluded and

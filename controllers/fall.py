@@ -11,6 +11,11 @@ its chest and prone-to-kneel gets it up. (The landing pose was searched through 
 supervisor on push-recovery runs, `tools/tune_fall_landing.py`; see the README for what
 it changed.) Falling backward, the figure sits down (hips and knees flex, chin tucked)
 with the arms reaching back, so the pelvis and hands land first and the head is spared.
+The skeleton does the same in its heading frame (`sensors.heading_frame`) for a push from
+any direction: falling forward or to a side it also twists the waist and neck toward the
+fall (the angle between where it faces and where the COM heads, read once, at most
+`max_twist_deg`), so its arms reach where it is going and the hands land first; falling
+backward it sits down.
 
 Pre-conditions: not balanced (COM ground projection `min_outside` m outside the support,
   or the pelvis tilted past `min_tilt_deg`), pelvis higher than `min_height` (still
@@ -19,8 +24,9 @@ Post-conditions: down and stopped: hands, knees, pelvis or torso on the ground a
   slower than `rest_speed` (after a backward fall, also lying: pelvis and trunk within
   `lie_angle_deg` of face up; on hands and knees, also kneeling as kneel-to-crouch
   needs, `prone_to_kneel.kneeling`), or the head touches the ground.
-Expected performance: the fall keeps its direction (the trunk does not pitch back past
-  vertical against it), ground contact comes within `contact_time` seconds, and after
+Expected performance: the fall keeps its direction (the trunk does not lean back past
+  vertical against it; on the skeleton, against the fall's first horizontal direction in
+  the world), ground contact comes within `contact_time` seconds, and after
   landing on hands and knees the kneel settles within `kneel_time` seconds.
 Nominal state: standing at the equilibrium lean, tipping forward at 0.6 m/s (a push).
 """
@@ -40,7 +46,7 @@ from mjx_compose import fused
 from mjx_compose.controller import Controller
 from controllers.margins import soft_min
 from mjx_compose.physics import Command
-from mjx_compose.sensors import support_centre
+from mjx_compose.sensors import heading_frame, support_centre
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,12 @@ class FallConfig:
     kneel_time: float = 1.5
     # deg: hip, knee, ankle, shoulder, elbow, waist (searched: tools/tune_fall_landing.py)
     landing: tuple = (-83.6, 123.7, 8.1, 125.2, 11.1, -2.4)
+    # The skeleton (3D): falling forward or sideways it twists the waist and neck toward
+    # the fall (at most `max_twist_deg` each), so the arms reach where it is going.
+    max_twist_deg: float = 50.0
+    # A fall within this of where the figure faces is a forward one (it turns and reaches);
+    # at 90 the backward-sideways falls sat down and landed head first (docs/tuning.md).
+    forward_within_deg: float = 120.0
 
 
 LANDING_JOINTS = ("hip", "knee", "ankle", "shoulder", "elbow", "waist")
@@ -84,6 +96,8 @@ class FallMemory(NamedTuple):
     elapsed: jax.Array
     seated: jax.Array  # the pelvis has come down to `seated_height`
     on_all_fours: jax.Array  # s since a forward fall landed on hands and knees
+    turn: jax.Array  # rad: the twist toward the fall, read with `direction` (skeleton)
+    heading: jax.Array  # (2,) the fall's horizontal direction in the world
 
 
 class Fall(Controller):
@@ -107,6 +121,8 @@ class Fall(Controller):
         lie_back = model.pose({"shoulder": 90, "elbow": 30, "waist": -45, "neck": 50,
                                "hip": -10, "knee": 20})
         self._poses = jnp.asarray(np.stack([backward, forward, lie_back]), jnp.float32)
+        self._twist = (np.array([], np.int64) if model.planar else
+                       np.array([model.actuator_index(n) for n in ("waist_z", "neck_z")]))
         landing = dict(zip(LANDING_JOINTS, c.landing))
         self._landing = jnp.asarray(model.pose({**landing, "neck": -20}), jnp.float32)
         self._kp = jnp.asarray(model.per_joint({"waist": 200, "neck": 100, "head": 40,
@@ -118,11 +134,26 @@ class Fall(Controller):
 
     def init_memory(self, joint_angles=None):
         zero = jnp.zeros((), jnp.float32)
-        return FallMemory(zero, zero, jnp.zeros((), bool), zero)
+        return FallMemory(zero, zero, jnp.zeros((), bool), zero, zero,
+                          jnp.zeros(2, jnp.float32))
 
-    def _heading(self, sensors) -> jax.Array:
-        ahead = sensors.com_pos[0] - support_centre(sensors)[0] + 0.3 * sensors.com_vel[0]
-        return jnp.where(ahead >= 0.0, 1.0, -1.0)
+    @staticmethod
+    def _ahead(sensors) -> jax.Array:
+        """Where the COM is heading relative to the feet, horizontally (m)."""
+        return sensors.com_pos[:2] - support_centre(sensors) + 0.3 * sensors.com_vel[:2]
+
+    def _read_fall(self, sensors, turned):
+        """(direction, twist, world heading): forward (+1) or backward (-1) relative to the
+        figure, the twist toward a forward fall (0 backward: it sits down), and the fall's
+        horizontal direction in the world."""
+        ahead, world = self._ahead(turned), self._ahead(sensors)
+        angle = jnp.arctan2(ahead[1], ahead[0])  # 0 or pi on the planar robot
+        direction = jnp.where(jnp.abs(angle) <= np.deg2rad(self.config.forward_within_deg),
+                              1.0, -1.0)
+        limit = np.deg2rad(self.config.max_twist_deg)
+        twist = jnp.where(direction > 0, jnp.clip(angle, -limit, limit), 0.0)
+        heading = world / jnp.maximum(jnp.linalg.norm(world), 1e-6)
+        return direction, twist, heading
 
     def pre(self, sensors, state):
         c, contacts = self.config, sensors.contacts
@@ -135,9 +166,17 @@ class Fall(Controller):
                         jnp.where(down, -1.0, 1.0))
 
     def act(self, sensors, state, memory, t):
-        direction = jnp.where(memory.direction == 0.0, self._heading(sensors), memory.direction)
+        turned = heading_frame(self.model, sensors)
+        first = memory.direction == 0.0
+        direction, twist, heading = self._read_fall(sensors, turned)
+        direction = jnp.where(first, direction, memory.direction)
+        twist = jnp.where(first, twist, memory.turn)
+        heading = jnp.where(first, heading, memory.heading)
+        sensors = turned
         reach = self._trunk_pitch(sensors, state) + np.deg2rad(self.config.forward_reach_deg)
         forward = fused.set_at(self._poses[1], self._shoulders, jnp.clip(reach, 0.0, 2.6))
+        if len(self._twist):
+            forward = fused.set_at(forward, self._twist, jnp.stack([twist, twist]))
         dt = self.model.dt
         on_all_fours = jnp.where((direction > 0) & ((memory.on_all_fours > 0)
                                                     | self._on_all_fours(sensors)),
@@ -148,7 +187,8 @@ class Fall(Controller):
         backward = jnp.where(seated, self._poses[2], self._poses[0])
         target = jnp.where(direction > 0, forward, backward)
         command = Command(target, self._kp, self._kd, jnp.zeros_like(target))
-        return command, FallMemory(direction, memory.elapsed + dt, seated, on_all_fours)
+        return command, FallMemory(direction, memory.elapsed + dt, seated, on_all_fours,
+                                   twist, heading)
 
     @staticmethod
     def _on_all_fours(sensors):
@@ -165,6 +205,7 @@ class Fall(Controller):
 
     def post(self, sensors, state, memory=None):
         c = self.config
+        sensors = heading_frame(self.model, sensors)
         # Backward falls are over once lying face up: pelvis (its x axis is `facing`) and
         # trunk both within `lie_angle_deg` of it; sitting folded forward is not over.
         trunk_pitch = self._trunk_pitch(sensors, state)
@@ -177,8 +218,11 @@ class Fall(Controller):
                  & (forward | lying_back) & ~settling) | sensors.contacts.head)
 
     def expected(self, sensors, state, memory):
-        # The trunk's forward lean (pelvis up vector's x) must not reverse the fall.
-        keeps_direction = memory.direction * sensors.up[0] > -0.1
+        # The trunk's lean (the pelvis up vector) must not turn against the fall.
+        if self.model.planar:
+            keeps_direction = memory.direction * sensors.up[0] > -0.1
+        else:
+            keeps_direction = jnp.dot(sensors.up[:2], memory.heading) > -0.1
         in_time = self._landed(sensors) | (memory.elapsed < self.config.contact_time)
         kneels_in_time = memory.on_all_fours < self.config.kneel_time
         return (keeps_direction | (memory.direction == 0.0)) & in_time & kneels_in_time

@@ -35,7 +35,8 @@ REGISTRY: dict[str, dict[str, type]] = {
     # lying face up it rolls over onto its front instead of rolling back over its head.
     "skeleton": {"default": DefaultController, "balance": BalanceController,
                  "lie-flat": LieFlat, "roll-over": RollOver, "prone-to-kneel": ProneToKneel,
-                 "kneel-to-crouch": KneelToCrouch, "crouch-to-stand": CrouchToStand},
+                 "kneel-to-crouch": KneelToCrouch, "crouch-to-stand": CrouchToStand,
+                 "fall": Fall},
 }
 
 

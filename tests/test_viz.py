@@ -96,3 +96,28 @@ def test_a_strobe_picture_draws_each_pose_in_its_controllers_colour_over_the_pro
     assert near(PROP_COLOUR) > 1000  # the stairs
     for colour in PALETTE[:2]:  # each figure, half transparent over white
         assert near(np.array(colour) * 150 / 255 + 255 * (1 - 150 / 255)) > 200
+
+
+def test_the_skeletons_support_polygon_is_a_closed_hull_around_its_standing_com():
+    import mujoco
+
+    from controllers import poses
+    from mjx_compose import sensors as sensing
+    from mjx_compose.model import load_model
+    from mjx_compose.sensors import polygon_margin
+    from viz.run_view import _support_strip
+
+    skeleton = load_model("skeleton")
+    data = mujoco.MjData(skeleton.mj_model)
+    data.qpos[:], data.qvel[:] = poses.standing_state(skeleton)
+    mujoco.mj_forward(skeleton.mj_model, data)
+    sensed = sensing.read(skeleton, data)
+    valid = np.asarray(sensed.support_valid)
+    ring = _support_strip(skeleton, np.asarray(sensed.support_vertices), valid)
+    assert valid.sum() == 8  # both ends of both heels and toes
+    np.testing.assert_allclose(ring[0], ring[-1])  # closed
+    assert 4 <= len(ring) - 1 <= 8
+    inside = polygon_margin(np.asarray(sensed.com_pos[:2]), ring[:-1, :2],
+                            np.ones(len(ring) - 1, bool))
+    assert float(inside) > 0.02  # the COM's ground projection lies well inside
+    np.testing.assert_allclose(float(inside), float(sensed.com_margin), atol=1e-4)

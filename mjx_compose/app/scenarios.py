@@ -66,8 +66,8 @@ STUNT_SECONDS = 35.0
 GETUP_RANDOM_SECONDS = 15.0
 # Lying face up the skeleton first rolls over onto its front (about 5 s).
 GETUP_SUPINE_SECONDS = 15.0
-# A push the skeleton's balance cannot hold fells it (it has no protective step or fall
-# yet), and getting up takes 10-15 s.
+# A push the skeleton's balance cannot hold fells it (it has no protective step), and
+# getting up takes 10-15 s.
 PUSH_RECOVERY_SECONDS = {"planar": 10.0, "skeleton": 20.0}
 FALL_PUSH_N, FALL_SETTLE_SECONDS = (300.0, 450.0), 4.0  # getup-random's fall
 PLUNGE_SECONDS = 12.0
@@ -378,9 +378,10 @@ def stunt_completed(record: Record, watch: StuntWatch) -> bool:
 def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push=None,
                        after: float = 0.0) -> tuple[bool, float]:
     """Steps a reset supervisor until balance has been active with its manual
-    pre-conditions true (as in `ended_balanced`) for `hold` s (ending after `after` s of
-    simulated time), or `seconds` pass, or the simulation diverges. `push(time) -> force`
-    drives the pelvis. Returns (balanced, time)."""
+    pre-conditions true (as in `ended_balanced`) for `hold` s of simulated time after the
+    first `after` s (a push's end: balance holding while it pushes says nothing yet), or
+    `seconds` pass, or the simulation diverges. `push(time) -> force` drives the pelvis.
+    Returns (balanced, time)."""
     balance = supervisor.names.index("balance")
     held_since = None
     while supervisor.data.time < seconds - 1e-9:
@@ -391,8 +392,8 @@ def run_until_balanced(supervisor: Supervisor, seconds: float, hold: float, push
         if supervisor.diverged:
             return False, t
         holding = supervisor.active == balance and supervisor.manual_margins[balance] > 0
-        held_since = (held_since if held_since is not None else t) if holding else None
-        if held_since is not None and t > after and t - held_since >= hold:
+        held_since = (held_since if held_since is not None else max(t, after)) if holding else None
+        if held_since is not None and t - held_since >= hold:
             return True, t
     return False, seconds
 
@@ -631,8 +632,8 @@ def describe(result: dict) -> str:
             lines.append("fell on the way (the pelvis came below "
                          f"{FALLEN_PELVIS_HEIGHT} m)")
     if result["model"] == "skeleton":
-        lines.append("(the skeleton's repertoire so far: balance, default and the get-up, "
-                     "rolling over from its back; it does not step or fall yet)")
+        lines.append("(the skeleton's repertoire so far: balance, the fall, the get-up "
+                     "(rolling over from its back) and default; it does not step yet)")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:
