@@ -166,3 +166,12 @@ def kneel_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
     angles = kneel_pose(model)
     return settled_state(model, placed_qpos(model, angles, np.deg2rad(78)), angles,
                          kp=400.0, kd=30.0)
+
+
+def face_down_pose(model: Model, arms: tuple, thighs_apart_deg: float) -> np.ndarray:
+    """The skeleton lying face down: legs straight and apart, the arms as `arms` says
+    (shoulder flexion, elbow flexion, shoulder abduction; degrees, both sides)."""
+    shoulder, elbow, abduction = arms
+    hip = -thighs_apart_deg  # abduction is hip_y < 0 on both sides
+    return model.pose({"shoulder": shoulder, "elbow": elbow, "ankle": 40},
+                      shoulder_z_l=abduction, shoulder_z_r=abduction, hip_y_l=hip, hip_y_r=hip)

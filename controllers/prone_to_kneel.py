@@ -1,9 +1,13 @@
 """`prone-to-kneel`: from lying face down, push up onto hands and knees.
 
-Two paths through the poses, chosen when it takes over:
+Its paths through the poses, chosen when it takes over:
 - hands ready (the shoulders flexed, or the elbows bent): hands come under the shoulders
   with bent elbows; the arms push the chest up; hips and knees flex to draw the knees
   under the pelvis; then the kneeling pose is held.
+- the skeleton's arms overhead (mean shoulder flexion above `overhead_above_deg`), as a
+  forward fall leaves it, where friction pins the hands to the floor when they are drawn
+  in: the elbows bend first (face down and overhead, that lifts the hands), the hands come
+  in beside the shoulders (as roll-over ends), then the hands path.
 - straight arms along the body (`arms_down_below_deg`, `elbows_straight_below_deg`), as a
   limp fall leaves them, where the first path drives the hands into the floor and stalls:
   the hips pike up, which lifts the chest and frees the arms; the knees gather under the
@@ -19,7 +23,7 @@ Expected performance: the pelvis does not roll onto its back (facing stays downw
   horizontal) or onto a side (rolled less than `max_roll_deg`: the skeleton's pike path
   can topple sideways, and lie-flat then gets it flat at once instead of at the time
   limit), and the kneel is reached within `time_limit` seconds (`pike_time_limit` on the
-  pike path).
+  pike path; on the skeleton the overhead phases' time more).
 Nominal state: lying prone at rest, hands near the shoulders (`poses.lying_state`).
 """
 
@@ -63,6 +67,13 @@ class ProneToKneelConfig:
     # The skeleton's hands path from the push up to the kneel: thighs and arms spread, the
     # roll steering them (controllers/frontal.py; docs/tuning.md).
     frontal: FrontalConfig = FrontalConfig(hip_spread_deg=20.0, shoulder_spread_deg=15.0)
+    # The skeleton's overhead path: bend the elbows, bring the hands in (shoulder flexion,
+    # elbow flexion, shoulder abduction in degrees; roll-over's last two poses), s in each.
+    overhead_above_deg: float = 110.0
+    overhead_arms: tuple = ((150, 110, 30), (40, 100, 0))
+    overhead_thighs_apart_deg: float = 30.0
+    overhead_durations: tuple = (0.6, 0.6)
+    overhead_blends: tuple = (0.4, 0.6)
 
 
 PIKE_POSES = ("pike", "gather", "hands_under", "push_onto_knees")
@@ -123,14 +134,22 @@ class ProneToKneel(PoseController):
         pike_path = [model.pose(dict(zip(POSE_JOINTS, getattr(c, n)))) for n in PIKE_POSES]
         kp = model.per_joint(dict(poses.GROUND_KP, knee=250))
         kd = model.per_joint(dict(poses.GROUND_KD, knee=20))
+        # The planar robot has no shoulder abduction: its overhead phases are never entered.
+        overhead = ([np.zeros(model.nu)] * 2 if model.planar else
+                    [poses.face_down_pose(model, arms, c.overhead_thighs_apart_deg)
+                     for arms in c.overhead_arms])
         # The hands path's push, knees and kneel are spread and steered (not yet the pike's).
-        self.frontal = FrontalBalance(model, c.frontal, spread_phases=(1, 2, 3),
-                                      steered_phases=(1, 2, 3))
-        path = self.frontal.spread([hands, push, knees, kneel, *pike_path, kneel])
+        self.frontal = FrontalBalance(model, c.frontal, spread_phases=(3, 4, 5),
+                                      steered_phases=(3, 4, 5))
+        path = self.frontal.spread([*overhead, hands, push, knees, kneel, *pike_path, kneel])
         self.fsm = PoseFSM(path, kp, kd,
-                           [0.4, 0.6, 0.8, np.inf, *c.pike_durations, 10.0],
-                           blend=[0.3, 0.5, 0.6, 0.3, *c.pike_blends])
-        self.pike_phase = 4  # the first pose of the pike path
+                           [*c.overhead_durations, 0.4, 0.6, 0.8, np.inf, *c.pike_durations,
+                            10.0],
+                           blend=[*c.overhead_blends, 0.3, 0.5, 0.6, 0.3, *c.pike_blends])
+        self.hands_phase, self.pike_phase = 2, 6  # the first poses of those paths
+        self._overhead_above = np.inf if model.planar else c.overhead_above_deg
+        self._hands_time_limit = c.time_limit + (0.0 if model.planar
+                                                 else sum(c.overhead_durations))
         self._shoulders = np.asarray(model.flexion_indices("shoulder"))
         self._elbows = np.asarray(model.flexion_indices("elbow"))
 
@@ -138,9 +157,12 @@ class ProneToKneel(PoseController):
         if joint_angles is None:
             joint_angles = jnp.zeros(self.model.nu, jnp.float32)
         angles = jnp.rad2deg(jnp.asarray(joint_angles))
-        arms_down = ((jnp.mean(angles[self._shoulders]) < self.config.arms_down_below_deg)
+        shoulders = jnp.mean(angles[self._shoulders])
+        arms_down = ((shoulders < self.config.arms_down_below_deg)
                      & (jnp.mean(angles[self._elbows]) < self.config.elbows_straight_below_deg))
-        return self.fsm.init_memory(joint_angles, jnp.where(arms_down, self.pike_phase, 0))
+        first = jnp.where(arms_down, self.pike_phase,
+                          jnp.where(shoulders > self._overhead_above, 0, self.hands_phase))
+        return self.fsm.init_memory(joint_angles, first)
 
     def adjust(self, command, sensors, state, memory):
         return self.frontal.adjust(command, sensors, memory.phase)
@@ -154,7 +176,8 @@ class ProneToKneel(PoseController):
 
     def expected(self, sensors, state, memory):
         c = self.config
-        limit = jnp.where(memory.phase >= self.pike_phase, c.pike_time_limit, c.time_limit)
+        limit = jnp.where(memory.phase >= self.pike_phase, c.pike_time_limit,
+                          self._hands_time_limit)
         upright_roll = jnp.abs(roll(sensors)) < np.sin(np.deg2rad(c.max_roll_deg))
         return (sensors.facing[2] < 0.2) & upright_roll & (memory.elapsed < limit)
 

@@ -88,15 +88,6 @@ def side_pose(model, degrees: tuple, near: str) -> np.ndarray:
     return model.pose({}, **angles)
 
 
-def face_down_pose(model, arms: tuple, thighs_apart_deg: float) -> np.ndarray:
-    """Lying face down: legs straight and apart, the arms as `arms` says (shoulder
-    flexion, elbow flexion, shoulder abduction; degrees, both sides)."""
-    shoulder, elbow, abduction = arms
-    hip = -thighs_apart_deg  # abduction is hip_y < 0 on both sides
-    return model.pose({"shoulder": shoulder, "elbow": elbow, "ankle": 40},
-                      shoulder_z_l=abduction, shoulder_z_r=abduction, hip_y_l=hip, hip_y_r=hip)
-
-
 class RollOver(PoseController):
     name = "roll-over"
     priority = 2.6  # below lie-flat (rolled onto a side), above the get-ups
@@ -111,7 +102,7 @@ class RollOver(PoseController):
         if model.planar:
             raise ValueError("roll-over is the skeleton's: the planar robot cannot roll")
         c = self.config
-        face_down = [face_down_pose(model, arms, c.thighs_apart_deg)
+        face_down = [poses.face_down_pose(model, arms, c.thighs_apart_deg)
                      for arms in (c.land_arms, c.bend_arms, c.hands_in_arms)]
         paths = [[side_pose(model, p, near) for p in (c.reach, c.push, c.over)] + face_down
                  for near in "rl"]

@@ -133,3 +133,35 @@ def test_prone_to_kneel_fails_once_the_figure_has_toppled_onto_a_side(skeleton, 
     state = State(qpos.astype(np.float32), qvel.astype(np.float32), np.float32(0))
     memory = controller.init_memory()
     assert bool(controller.expected(_sensors(skeleton, qpos), state, memory)) is not failing
+
+
+def _face_down_arms_overhead(skeleton):
+    angles = poses.face_down_pose(skeleton, (150, 0, 30), 30)
+    return poses.settled_state(skeleton, poses.placed_qpos(skeleton, angles, np.pi / 2), angles)
+
+
+def test_face_down_with_the_arms_overhead_prone_to_kneel_bends_the_elbows_first(skeleton):
+    prone_to_kneel = make_controller(skeleton, "prone-to-kneel")
+    qpos, _ = _face_down_arms_overhead(skeleton)
+    memory = prone_to_kneel.init_memory(qpos[skeleton.actuated_qpos].astype(np.float32))
+    assert int(memory.phase) == 0  # the overhead path, before the hands path
+
+
+@pytest.mark.slow
+def test_after_a_forward_fall_onto_the_hands_it_gets_up_without_rolling_over(skeleton):
+    """Seed 1070's medium push (149 N, 352 degrees: ahead and a little to the right) fells
+    it forward onto hands and knees and down onto its chest, arms reaching ahead; with
+    only the hands path prone-to-kneel rolled it onto its side twice and it was still down
+    at 20 s."""
+    from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
+
+    names = controller_names("skeleton")
+    supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
+    supervisor.reset(*poses.standing_state(skeleton))
+    force, direction = random_push(skeleton, 1070, "medium")
+    push = pelvis_push(skeleton, force, direction)
+    balanced, _ = run_until_balanced(supervisor, 15.0, 0.5, push, after=PUSH_START + PUSH_DURATION)
+    chain = [link["controller"] for link in supervisor.record.chain()]
+    assert balanced, chain
+    assert chain[chain.index("fall"):] == ["fall", "default", "prone-to-kneel", "kneel-to-crouch",
+                                           "crouch-to-stand", "balance"]

@@ -337,11 +337,13 @@ def test_face_down_with_the_arms_along_the_body_it_takes_the_pike_path_and_gets_
     assert chain[:4] == ["prone-to-kneel", "kneel-to-crouch", "crouch-to-stand", "balance"]
 
 
-def test_lying_with_the_hands_by_the_shoulders_prone_to_kneel_takes_its_first_path(planar):
+def test_lying_with_the_hands_by_the_shoulders_prone_to_kneel_takes_its_hands_path(planar):
     prone_to_kneel = make_controller(planar, "prone-to-kneel")
     qpos, _ = prone_to_kneel.nominal_state(planar)
     angles = jnp.asarray(qpos[planar.actuated_qpos], jnp.float32)
-    assert int(prone_to_kneel.init_memory(angles).phase) == 0
+    assert int(prone_to_kneel.init_memory(angles).phase) == prone_to_kneel.hands_phase
+    overhead = jnp.asarray(planar.pose({"shoulder": 150}), jnp.float32)
+    assert int(prone_to_kneel.init_memory(overhead).phase) == prone_to_kneel.hands_phase
 
 
 def test_a_medium_push_is_caught_by_a_protective_step(planar, repertoire):

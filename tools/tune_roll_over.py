@@ -65,15 +65,16 @@ def _init() -> None:
 
     import mjx_compose  # noqa: F401
     from controllers import poses
-    from controllers.roll_over import default_config, face_down_pose, side_pose
+    from controllers.roll_over import default_config, side_pose
     from mjx_compose.model import load_model
 
     model = load_model("skeleton")
     c = default_config()
     # the face-down phases as the controller plays them after the roll
     arms = (c.land_arms, c.bend_arms, c.hands_in_arms)
-    tail = [(face_down_pose(model, a, c.thighs_apart_deg), duration, blend) for a, duration, blend
-            in zip(arms, [*c.face_down_durations, np.inf], c.face_down_blends)]
+    tail = [(poses.face_down_pose(model, a, c.thighs_apart_deg), duration, blend)
+            for a, duration, blend in zip(arms, [*c.face_down_durations, np.inf],
+                                          c.face_down_blends)]
     _WORKER.update(model=model, mujoco=mujoco, side_pose=side_pose, tail=tail,
                    kp=model.per_joint(poses.GROUND_KP), kd=model.per_joint(poses.GROUND_KD))
 
