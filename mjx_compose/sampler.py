@@ -392,13 +392,7 @@ class Sampler:
         return self._compiled
 
     def _compiler_options(self) -> dict | None:
-        """XLA:CPU's fusion emitters build loop fusions from the chains of quaternion
-        products in MJX's kinematics that take most of a 3D figure's step when the program
-        runs on one device; its legacy emitters do not (docs/design.md). The planar figure
-        has no such chains and keeps the default."""
-        if self.model.planar or self.devices[0].platform != "cpu":
-            return None
-        return dict(CPU_3D_COMPILER_OPTIONS)
+        return compiler_options(self.model, self.devices[0].platform)
 
     def _program_key(self, name: str) -> str:
         return program_cache.program_key(
@@ -472,6 +466,18 @@ class _FlatTree:
 
 
 CPU_3D_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+def compiler_options(model: Model, platform: str | None = None) -> dict | None:
+    """XLA options for a program that steps `model` in MJX. XLA:CPU's fusion emitters
+    build loop fusions from the chains of quaternion products in MJX's kinematics that
+    take most of a 3D figure's step when the program runs on one device; its legacy
+    emitters do not (docs/design.md). The planar figure has no such chains and keeps the
+    default, as does every other platform."""
+    platform = platform or jax.default_backend()
+    if model.planar or platform != "cpu":
+        return None
+    return dict(CPU_3D_COMPILER_OPTIONS)
 PROGRESS_SECONDS = 1.0  # wall time between progress reports within a chunk
 FIRST_BUDGET = 64  # control steps of the first call of a chunk
 MAX_BUDGET = 1 << 16

@@ -7,9 +7,7 @@ import pytest
 import mjx_compose
 from controllers import controller_names, make_controller
 from mjx_compose.rollout import simulate
-from tests.conftest import PUSH_STOP, balance_runs
-
-UNPUSHED, SMALL, LARGE = 0, 1, 2
+from tests.conftest import LARGE, PUSH_STOP, SIDEWAYS, SMALL, UNPUSHED, balance_runs
 
 
 def upright_at_end(trace, i):
@@ -48,9 +46,10 @@ def test_large_push_makes_expected_performance_report_failure(name):
 
 @pytest.mark.slow
 def test_skeleton_recovers_from_a_small_sideways_push():
-    trace = balance_runs("skeleton", direction=(0.0, 1.0))
-    assert upright_at_end(trace, SMALL)
-    assert abs(trace.com_pos[SMALL, -1, 1]) < 0.05
+    trace = balance_runs("skeleton")
+    assert np.ptp(trace.com_pos[SIDEWAYS, :, 1]) > 0.01  # the push did move the figure
+    assert upright_at_end(trace, SIDEWAYS)
+    assert abs(trace.com_pos[SIDEWAYS, -1, 1]) < 0.05
 
 
 @pytest.mark.slow

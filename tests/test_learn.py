@@ -250,6 +250,8 @@ def test_learn_and_evaluate_refuse_bad_input_before_any_work(tmp_path, capsys, p
          "unknown --scenario 'walk'; known: push-recovery, stunt"),
         (["evaluate", "--preconditions", str(tmp_path), "--runs", "5"],
          "no learned pre-conditions inside"),
+        (["evaluate", "--preconditions", str(tmp_path / "some"), "--controllers", "walk,nope"],
+         "unknown controller 'nope' for --controllers; known: balance"),
         (["run", "--scenario", "push-recovery", "--learned-only"],
          "--learned-only needs --preconditions"),
         (["run", "--controller", "balance", "--learned-only"], "--learned-only needs --scenario"),
@@ -317,8 +319,10 @@ def test_learn_resumes_then_evaluate_scores_it_on_unseen_seeds(tmp_path, capsys,
         learn_job.run(_tiny_settings(n=96), out, progress=False, say=quiet)
 
     result = evaluate_job.run(out / "preconditions", runs=2, first_seed=5000, mujoco_check=4,
-                              progress=False, say=quiet, chunk_size=64)
+                              progress=False, say=quiet, chunk_size=64,
+                              controllers=["balance"])
     rows = {r["controller"]: r for r in result["rows"]}
+    assert set(rows) == {"balance"}  # the others were handed the figure too, not judged
     assert rows["balance"]["states"] >= 2 and "learned" in rows["balance"]
     assert rows["balance"]["mujoco_agreement"]["agreement"] >= 0.75
     text = evaluate_job.table(result)

@@ -19,6 +19,13 @@ class _Parser(argparse.ArgumentParser):
         raise UserError(f"{self.prog}: {message}")
 
 
+def _comma_list(text: str | None) -> tuple[str, ...] | None:
+    """The names of a comma-separated option (None where it was not given)."""
+    if text is None:
+        return None
+    return tuple(name.strip() for name in text.split(",") if name.strip())
+
+
 def _emit(args, payload: dict, text: str) -> None:
     print(json.dumps(payload) if args.json else text)
 
@@ -218,8 +225,7 @@ def cmd_learn(args) -> int:
     from mjx_compose.app import learn_job
 
     checks.output_folder(args.out, "--out")
-    controllers = learn_job.learnable(args.model) if args.controllers is None else tuple(
-        c.strip() for c in args.controllers.split(",") if c.strip())
+    controllers = _comma_list(args.controllers) or learn_job.learnable(args.model)
     settings = learn_job.LearnSettings(
         model=args.model, controllers=tuple(controllers), rounds=args.rounds, runs=args.runs,
         stunt_runs=args.stunt_runs, first_seed=args.first_seed, n=args.n, seed=args.seed,
@@ -243,7 +249,8 @@ def cmd_evaluate(args) -> int:
     quiet = lambda *_: None  # noqa: E731
     result = evaluate_job.run(args.preconditions, args.runs, args.first_seed, args.chain,
                               args.mujoco_check, progress=not args.json,
-                              say=quiet if args.json else print, scenario=args.scenario)
+                              say=quiet if args.json else print, scenario=args.scenario,
+                              controllers=_comma_list(args.controllers))
     if args.json_out is not None:
         import pathlib
 
@@ -515,6 +522,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chain", default="manual",
                    help="whose hand-overs: 'manual' (a supervisor on manual pre-conditions) or "
                    "'learned-only' (on these learned ones alone)")
+    p.add_argument("--controllers", help="comma-separated: judge only these controllers' "
+                   "hand-overs (default: every controller handed the figure)")
     p.add_argument("--mujoco-check", type=checks.non_negative_int, default=100,
                    help="states per controller labelled again on MuJoCo C, for the agreement")
     p.add_argument("--json-out", help="also write the result as JSON to this file")

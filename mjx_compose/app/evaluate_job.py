@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 
 import jax
 import numpy as np
@@ -115,7 +116,10 @@ def auc(values: np.ndarray, success: np.ndarray) -> float | None:
 
 def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
         mujoco_check: int = 100, model_name: str | None = None, progress: bool = True,
-        say=print, chunk_size: int = 2048, scenario: str = "push-recovery") -> dict:
+        say=print, chunk_size: int = 2048, scenario: str = "push-recovery",
+        controllers: Sequence[str] | None = None) -> dict:
+    """Judges pre-conditions on the hand-over states of `runs` scenario runs: every
+    controller handed the figure, or only `controllers`."""
     from controllers import make_controller
     from controllers.registry import controller_names
     from mjx_compose.app.harvest import (EVALUATION_OFFSETS, HARVESTED_SCENARIOS, harvest,
@@ -132,6 +136,11 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
     model_name = model_name or _model_of(preconditions)
     model = load_model(model_name)
     names = controller_names(model_name)
+    judged = [n for n in names if n != "default"] if controllers is None else list(controllers)
+    unknown = [n for n in judged if n not in names or n == "default"]
+    if unknown:
+        raise UserError(f"unknown controller {unknown[0]!r} for --controllers; known: "
+                        f"{', '.join(n for n in names if n != 'default')}")
     learned = load_preconditions(model, preconditions, names)
     seeds = list(range(first_seed, first_seed + runs))
     say(f"harvesting hand-overs from {runs} {scenario} runs (seeds {seeds[0]}-{seeds[-1]}, "
@@ -139,10 +148,10 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
     result = harvest(model_name, seeds, None if chain == "manual" else learned,
                      "manual" if chain == "manual" else "no", EVALUATION_OFFSETS,
                      progress=progress, label="evaluating: harvesting", scenario=scenario)
-    require_handovers(result, [n for n in names if n != "default"])
+    require_handovers(result, judged)
     config = labelling_config(chunk_size)
     rows = []
-    for name in sorted(result.starts):
+    for name in sorted(set(result.starts) & set(judged)):
         controller, starts = make_controller(model_name, name), result.starts[name]
         models = sample_scene_models(model_name, controller)
         scenes = result.scenes.get(name, np.zeros(starts.count, np.int64))
