@@ -466,6 +466,9 @@ class _FlatTree:
 
 
 CPU_3D_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+PROGRESS_SECONDS = 1.0  # wall time between progress reports within a chunk
+FIRST_BUDGET = 64  # control steps of the first call of a chunk
+MAX_BUDGET = 1 << 16
 
 
 def compiler_options(model: Model, platform: str | None = None) -> dict | None:
@@ -478,9 +481,6 @@ def compiler_options(model: Model, platform: str | None = None) -> dict | None:
     if model.planar or platform != "cpu":
         return None
     return dict(CPU_3D_COMPILER_OPTIONS)
-PROGRESS_SECONDS = 1.0  # wall time between progress reports within a chunk
-FIRST_BUDGET = 64  # control steps of the first call of a chunk
-MAX_BUDGET = 1 << 16
 
 
 def _next_budget(budget: int, seconds: float) -> int:

@@ -33,10 +33,9 @@ def balance_runs(model_name: str):
     ctrl = make_controller(model_name, "balance")
     qpos, qvel = ctrl.nominal_state(model)
     steps = int(BALANCE_SECONDS / model.dt)
-    forces = [0.0, SMALL_PUSH_N, LARGE_PUSH_N] + ([] if model.planar else [SMALL_PUSH_N])
-    pushes = np.array([[f, 0.0, 0.0] for f in forces], np.float32)
-    if not model.planar:
-        pushes[SIDEWAYS] = [0.0, SMALL_PUSH_N, 0.0]
+    forward = [[0.0, 0.0, 0.0], [SMALL_PUSH_N, 0.0, 0.0], [LARGE_PUSH_N, 0.0, 0.0]]
+    pushes = np.array(forward + ([] if model.planar else [[0.0, SMALL_PUSH_N, 0.0]]),
+                      np.float32)
 
     @functools.partial(jax.jit, compiler_options=compiler_options(model))
     def run(push):
