@@ -168,6 +168,14 @@ def kneel_state(model: Model) -> tuple[np.ndarray, np.ndarray]:
                          kp=400.0, kd=30.0)
 
 
+# Face down, the arms' last two moves as roll-over ends them and as prone-to-kneel's
+# overhead path starts (shoulder flexion, elbow flexion, shoulder abduction; degrees): the
+# elbows bend (lifting the hands off the floor), then the hands come in by the shoulders.
+FACE_DOWN_BEND_ARMS = (150, 110, 30)
+FACE_DOWN_HANDS_IN_ARMS = (40, 100, 0)
+FACE_DOWN_THIGHS_APART_DEG = 30.0
+
+
 def face_down_pose(model: Model, arms: tuple, thighs_apart_deg: float) -> np.ndarray:
     """The skeleton lying face down: legs straight and apart, the arms as `arms` says
     (shoulder flexion, elbow flexion, shoulder abduction; degrees, both sides)."""

@@ -70,8 +70,8 @@ class ProneToKneelConfig:
     # The skeleton's overhead path: bend the elbows, bring the hands in (shoulder flexion,
     # elbow flexion, shoulder abduction in degrees; roll-over's last two poses), s in each.
     overhead_above_deg: float = 110.0
-    overhead_arms: tuple = ((150, 110, 30), (40, 100, 0))
-    overhead_thighs_apart_deg: float = 30.0
+    overhead_arms: tuple = (poses.FACE_DOWN_BEND_ARMS, poses.FACE_DOWN_HANDS_IN_ARMS)
+    overhead_thighs_apart_deg: float = poses.FACE_DOWN_THIGHS_APART_DEG
     overhead_durations: tuple = (0.6, 0.6)
     overhead_blends: tuple = (0.4, 0.6)
 

@@ -57,9 +57,9 @@ class RollOverConfig:
     # arms abducted 15-30 degrees, or the thighs 15 apart, kneel-to-crouch later fell
     # sideways on most of the tuning starts (docs/tuning.md).
     land_arms: tuple = (150, 0, 30)
-    bend_arms: tuple = (150, 110, 30)
-    hands_in_arms: tuple = (40, 100, 0)
-    thighs_apart_deg: float = 30.0
+    bend_arms: tuple = poses.FACE_DOWN_BEND_ARMS
+    hands_in_arms: tuple = poses.FACE_DOWN_HANDS_IN_ARMS
+    thighs_apart_deg: float = poses.FACE_DOWN_THIGHS_APART_DEG
     face_down_durations: tuple = (1.0, 0.6)  # s in the land and bend (hands in: held)
     face_down_blends: tuple = (0.5, 0.4, 0.6)
     hands_in_hold: float = 0.6  # s
