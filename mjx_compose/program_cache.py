@@ -4,8 +4,9 @@ JAX's persistent compilation cache is keyed by a program's lowered HLO, so every
 process still traces and lowers the MJX step before it can look the compiled program up
 (about 5 s for the planar sampler, more for the skeleton). This cache stores the traced
 program itself (`jax.export`, StableHLO), keyed by what determines it: the program's
-name and parameters, a digest of this project's source, library versions and the
-devices. A hit deserializes it and only lowers a thin wrapper, whose compiled form JAX's
+name and parameters, a digest of the source it runs (`program_digest`: the modules
+it imports from this project, so editing one controller re-traces only its programs),
+library versions and the devices. A hit deserializes it and only lowers a thin wrapper, whose compiled form JAX's
 compilation cache then supplies; a miss or an unreadable entry traces as usual and
 rewrites the entry. Entries live in `<cache dir>/programs` (`_jax_setup.cache_dir`; an
 empty `MJX_COMPOSE_CACHE_DIR` turns both caches off).
@@ -28,22 +29,6 @@ import mujoco
 from mjx_compose import _jax_setup
 
 _SOURCE_PACKAGES = ("mjx_compose", "controllers")
-_NOT_SIMULATION = ("mjx_compose/app/",)  # the app layer traces no program
-
-
-@functools.cache
-def package_digest(packages: tuple[str, ...]) -> str:
-    """sha256 over the Python source of these packages (file names and contents)."""
-    digest = hashlib.sha256()
-    for package in packages:
-        folder = pathlib.Path(__import__(package).__file__).parent
-        for path in sorted(folder.rglob("*.py")):
-            name = f"{package}/{path.relative_to(folder).as_posix()}"
-            if name.startswith(_NOT_SIMULATION):
-                continue
-            digest.update(name.encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
 
 
 def _module_file(name: str) -> pathlib.Path | None:
@@ -55,15 +40,15 @@ def _module_file(name: str) -> pathlib.Path | None:
         else None
 
 
-def _imports_within(path: pathlib.Path, package: str) -> set[str]:
-    """Modules of `package` that the file imports (`from package import mod` names the
+def _imports_within(path: pathlib.Path, packages: tuple[str, ...]) -> set[str]:
+    """Modules of `packages` that the file imports (`from package import mod` names the
     module `package.mod` where it exists, else the package itself)."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names if a.name.split(".")[0] == package}
+            found |= {a.name for a in node.names if a.name.split(".")[0] in packages}
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
-                and node.module.split(".")[0] == package:
+                and node.module.split(".")[0] in packages:
             for alias in node.names:
                 sub = f"{node.module}.{alias.name}"
                 found.add(sub if _module_file(sub) else node.module)
@@ -71,38 +56,50 @@ def _imports_within(path: pathlib.Path, package: str) -> set[str]:
 
 
 @functools.cache
-def module_closure(name: str) -> tuple[str, ...]:
-    """`name` and every module of its top-level package that it imports, transitively."""
-    package, seen, todo = name.split(".")[0], set(), [name]
+def module_closure(name: str, packages: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """`name` and every module of `packages` (default: its own top-level package) that it
+    imports, transitively."""
+    packages = packages or (name.split(".")[0],)
+    seen, todo = set(), [name]
     while todo:
         module = todo.pop()
         path = _module_file(module)
         if module in seen or path is None:
             continue
         seen.add(module)
-        todo += sorted(_imports_within(path, package) - seen)
+        todo += sorted(_imports_within(path, packages) - seen)
     return tuple(sorted(seen))
 
 
-def module_digest(name: str) -> str:
-    """sha256 over the source of `module_closure(name)`: the code a module runs from its
-    own package, so editing another module of that package leaves it unchanged."""
+def _digest_of(modules) -> str:
     digest = hashlib.sha256()
-    for module in module_closure(name):
+    for module in sorted(modules):
         digest.update(module.encode())
         digest.update(_module_file(module).read_bytes())
     return digest.hexdigest()
 
 
-def source_digest() -> str:
-    """sha256 over this project's simulation source, so a changed controller misses."""
-    return package_digest(_SOURCE_PACKAGES)
+def module_digest(name: str) -> str:
+    """sha256 over the source of `module_closure(name)`: the code a module runs from its
+    own package, so editing another module of that package leaves it unchanged."""
+    return _digest_of(module_closure(name))
 
 
-def program_key(name: str, devices: Sequence, **parts) -> str:
+def program_digest(*modules: str) -> str:
+    """sha256 over the simulation source these modules run: each of them and every module
+    of this project they import, transitively, across its packages."""
+    closure = set()
+    for name in modules:
+        closure |= set(module_closure(name, _SOURCE_PACKAGES))
+    return _digest_of(closure)
+
+
+def program_key(name: str, devices: Sequence, source: str, **parts) -> str:
+    """The cache key of program `name` on `devices`; `source` is the digest of the code it
+    runs (`program_digest`)."""
     import jaxlib
 
-    identity = dict(parts, program=name, source=source_digest(), jax=jax.__version__,
+    identity = dict(parts, program=name, source=source, jax=jax.__version__,
                     jaxlib=jaxlib.__version__, mujoco=mujoco.__version__,
                     devices=[(d.platform, d.device_kind, d.id) for d in devices])
     text = json.dumps(identity, sort_keys=True, default=str)

@@ -397,6 +397,7 @@ class Sampler:
     def _program_key(self, name: str) -> str:
         return program_cache.program_key(
             name, self.devices, model=self.model.xml_sha256,
+            source=program_cache.program_digest(__name__, type(self.controller).__module__),
             controller=(type(self.controller).__name__, repr(self.controller.config)),
             batch_size=self.batch_size, lanes=self.lanes, start_capacity=START_CAPACITY)
 

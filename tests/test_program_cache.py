@@ -66,12 +66,26 @@ def test_empty_cache_dir_turns_the_cache_off(tmp_path, monkeypatch):
 
 def test_key_names_what_determines_the_program():
     devices = jax.devices()
-    key = program_cache.program_key("sampler", devices, model="a", chunk=64)
-    assert key == program_cache.program_key("sampler", devices, model="a", chunk=64)
-    assert key != program_cache.program_key("sampler", devices, model="b", chunk=64)
+    key = program_cache.program_key("sampler", devices, "s", model="a", chunk=64)
+    assert key == program_cache.program_key("sampler", devices, "s", model="a", chunk=64)
+    assert key != program_cache.program_key("sampler", devices, "s", model="b", chunk=64)
+    assert key != program_cache.program_key("sampler", devices, "t", model="a", chunk=64)
     if len(devices) > 1:
-        assert key != program_cache.program_key("sampler", devices[:1], model="a", chunk=64)
-    assert key != program_cache.program_key("supervisor", devices, model="a", chunk=64)
+        assert key != program_cache.program_key("sampler", devices[:1], "s", model="a", chunk=64)
+    assert key != program_cache.program_key("supervisor", devices, "s", model="a", chunk=64)
+
+
+def test_a_programs_source_is_the_code_it_runs_across_packages():
+    """Editing one controller re-traces only the programs that run it; editing the
+    sensors, which every controller and the sampler read, re-traces all of them."""
+    balance = program_cache.module_closure("controllers.balance", program_cache._SOURCE_PACKAGES)
+    assert "mjx_compose.sensors" in balance and "controllers.poses" in balance
+    assert not {"controllers.fall", "controllers.registry", "mjx_compose.app.cli"} & set(balance)
+    sampler = program_cache.module_closure("mjx_compose.sampler", program_cache._SOURCE_PACKAGES)
+    assert not any(m.startswith("mjx_compose.app") for m in sampler)
+    both = program_cache.program_digest("mjx_compose.sampler", "controllers.balance")
+    assert both == program_cache.program_digest("controllers.balance", "mjx_compose.sampler")
+    assert both != program_cache.program_digest("mjx_compose.sampler", "controllers.fall")
 
 
 def test_fresh_process_runs_a_loaded_program(cache_folder, tmp_path):
