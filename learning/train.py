@@ -179,6 +179,37 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
             "n_support": int(len(pre.support_vectors))}
 
 
+def train_constant(data, out, seed=0) -> dict:
+    """Saves the pre-condition of a dataset whose samples all ended alike: its margin is
+    +1 where every sample succeeded (-1 where every one failed) wherever it is asked, so
+    inside the region the data cover (the supervisor's domain) it says what the data
+    said. Reported on the same held-out split as `train`."""
+    x, y, meta = _load(data)
+    success = bool(np.all(y > 0))
+    if len(np.unique(y)) != 1:
+        raise UserError("the dataset holds both classes; train a classifier on it")
+    fit_rows, val_rows = train_test_split(np.arange(len(y)), test_size=0.25, random_state=seed)
+    mean, scale = _scaling(x[fit_rows])
+    sign = 1.0 if success else -1.0
+    at_threshold = metrics.report(np.full(len(val_rows), sign), y[val_rows], 0.0)
+    info = {"backend": "constant", "constant": "every sample succeeded" if success
+            else "every sample failed", "train_seconds": 0.0, "n_train": int(len(fit_rows)),
+            "n_validation": int(len(val_rows)), "validation": at_threshold,
+            "threshold_on": "every held-out sample", "validation_marked": at_threshold,
+            "dataset": [str(d) for d in data] if isinstance(data, (list, tuple)) else str(data),
+            "n_samples": int(len(y)), "base_rate": float(success), "C": None, "gamma": "1"}
+    n_features = len(meta["feature_names"])
+    # One support vector with a zero weight: the margin is the intercept everywhere.
+    pre = LearnedPrecondition(
+        model=meta["model"], model_sha256=meta["model_sha256"], controller=meta["controller"],
+        feature_names=meta["feature_names"], kernel=KernelParams("rbf", 1.0, 3, 0.0),
+        support_vectors=np.zeros((1, n_features), np.float32),
+        dual_coef=np.zeros(1, np.float32), intercept=sign, threshold=0.0,
+        feature_mean=mean, feature_scale=scale, info=info)
+    pre.save(out)
+    return {"out": str(out), "kernel": "constant", **info, "n_support": 0}
+
+
 def as_precondition(clf, meta, mean, scale, threshold, info) -> LearnedPrecondition:
     if isinstance(clf, KernelSVM):
         kernel = clf.kernel_params_

@@ -129,6 +129,29 @@ def test_single_class_dataset_is_refused(data_dir, tmp_path):
     assert result.returncode == 2 and "single class" in result.stderr
 
 
+def test_a_dataset_whose_samples_all_ended_alike_gets_a_constant_precondition(data_dir,
+                                                                           tmp_path):
+    """What `learn` saves for a controller that never failed (or never succeeded) however
+    its starts were perturbed: the data's answer wherever the pre-condition is asked."""
+    from learning import train
+
+    folder = tmp_path / "one-class"
+    shutil.copytree(data_dir, folder)
+    for shard in folder.glob("shard-*.npz"):
+        with np.load(shard) as f:
+            arrays = {k: f[k] for k in f.files}
+        arrays["outcome"] = np.full_like(arrays["outcome"], sampler.SUCCESS)
+        np.savez(shard, **arrays)
+    result = train.train_constant(folder, tmp_path / "pre")
+    assert result["constant"] == "every sample succeeded" and result["n_support"] == 0
+    assert result["validation"]["recall"] == 1.0
+    pre = precondition.load(tmp_path / "pre", model="planar", controller="balance")
+    x, _, _ = dataset.load(folder)
+    assert np.all(pre.margin(x[:50]) == 1.0)
+    with pytest.raises(mjx_compose.UserError, match="both classes"):
+        train.train_constant(data_dir, tmp_path / "other")
+
+
 def test_without_a_C_train_keeps_the_candidate_with_the_best_cross_validated_recall(
         data_dir, tmp_path):
     from learning import train

@@ -50,7 +50,6 @@ TRAINING_OFFSETS = tuple(np.round(np.arange(-0.2, 0.2001, 0.01), 3))
 HOLD_EVERY = 0.05  # s
 HOLD_LIMIT = 20  # states per hold (its first second)
 HOLD_OFFSET = float("nan")  # the offset recorded for a state captured in a hold
-RUN_SECONDS = 10.0  # a push-recovery run ends when balanced (`HOLD_SECONDS`) or after this
 HOLD_SECONDS = 0.5
 
 
@@ -189,7 +188,8 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
                         scenario, holds):
     from controllers import make_controller
     from controllers.registry import controller_names
-    from mjx_compose.app.scenarios import pelvis_push, random_push, start_state
+    from mjx_compose.app.scenarios import (PUSH_RECOVERY_SECONDS, pelvis_push, random_push,
+                                           start_state)
 
     model = load_model(model_name)
     names = controller_names(model_name)
@@ -206,18 +206,19 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
         push = pelvis_push(model, force, direction)
         supervisor.reset(qpos0, qvel0, record_window=int(round(1.0 / model.dt)))
         capture.begin(supervisor, seed)
-        balanced += _one_run(supervisor, push, capture)
+        balanced += _one_run(supervisor, push, capture, PUSH_RECOVERY_SECONDS[model_name])
         for name, rows in capture.take().items():
             collected[name] += [(*row, 0) for row in rows]  # the flat floor: scene 0
         _tick(bar, balanced)
     return collected, capture, balanced, {}
 
 
-def _one_run(supervisor, push, capture: HandoverCapture) -> bool:
-    """Steps one reset run, capturing hand-over states. Returns whether it ended balanced."""
+def _one_run(supervisor, push, capture: HandoverCapture, seconds: float) -> bool:
+    """Steps one reset run of at most `seconds` (it ends once balanced for `HOLD_SECONDS`),
+    capturing hand-over states. Returns whether it ended balanced."""
     dt, balance = supervisor.model.dt, supervisor.names.index("balance")
     held, settled_after = 0, PUSH_START + PUSH_DURATION + HOLD_SECONDS
-    for _ in range(int(round(RUN_SECONDS / dt))):
+    for _ in range(int(round(seconds / dt))):
         supervisor.force = push(supervisor.data.time)
         supervisor.step()
         if supervisor.diverged:

@@ -214,6 +214,11 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
             path, own_groups[name][str(path).removesuffix(WIDER)]) for _, path in data])
         data = [path for _, path in data]
         result = _trained(folder / "preconditions" / name, data)
+        if result is None and _one_class(_datasets(out, name, r)):
+            say(f"  every {name} sample still ended alike: its pre-condition says so "
+                f"wherever its data reach")
+            result = train.train_constant(data, folder / "preconditions" / name,
+                                          seed=settings.seed)
         if result is None:
             result = train.train(data, folder / "preconditions" / name, kernel=settings.kernel,
                                  C=settings.C, target_precision=settings.target_precision,
@@ -280,7 +285,8 @@ def _trained(folder: pathlib.Path, data: list) -> dict | None:
     info = pre.info
     if info.get("dataset") != [str(path) for path in data] or info.get("n_samples") != labelled:
         return None
-    return {**info, "n_support": int(len(pre.support_vectors))}
+    constant = info.get("backend") == "constant"
+    return {**info, "n_support": 0 if constant else int(len(pre.support_vectors))}
 
 
 WIDER = "-wider"  # the folder suffix of a round's samples under `wider_config`
@@ -488,7 +494,9 @@ def _by_scene(result) -> dict:
 
 
 def _hyper(row: dict) -> str:
-    return "-" if "C" not in row else f"{row['C']:g}, {row['gamma']:.3g}"
+    if "C" not in row:
+        return "-"
+    return "constant" if row["C"] is None else f"{row['C']:g}, {row['gamma']:.3g}"
 
 
 def report_table(report: dict) -> str:
