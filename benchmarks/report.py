@@ -337,9 +337,17 @@ def skeleton_push_lines() -> list[str]:
             f"per band, seeds {b['seeds'][0]}-{b['seeds'][1]}, no tuning looked at: {ranges}; "
             f"`mjx-compose run --model skeleton --scenario push-recovery`), the skeleton ended "
             f"upright and balanced within {r['seconds']:g} s in {recovered} "
-            f"({' / '.join(bands)}): it has no protective step yet, so a push balance "
-            "cannot hold fells it (the fall turns it toward the fall and reaches with the "
-            "arms) and the get-up brings it back.", ""]
+            f"({' / '.join(bands)})" + _ways(bands) + ".", ""]
+
+
+def _ways(bands: dict) -> str:
+    """How the runs ended, per band, where the benchmark counted it."""
+    if not all("ways" in v for v in bands.values()):
+        return ""
+    parts = [f"{name} {v['ways']['balance held']} / {v['ways']['stepped']} / "
+             f"{v['ways']['fell and got up']}" for name, v in bands.items()]
+    return (": balance alone held / a protective step caught it / it fell (turning toward "
+            "the fall, reaching with the arms) and got up, in " + ", ".join(parts) + " runs")
 
 
 def _getup_speed(r: dict, model: str) -> str:

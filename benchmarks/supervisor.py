@@ -14,8 +14,10 @@ tick and of the bid inside it, and the same run's physics alone in MuJoCo C
     python benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants manual
 
 A run stops early once balance has held the figure with its manual pre-conditions true
-for 0.5 s after the push has ended; otherwise it lasts 10 s (the skeleton: 20 s, for it
-has no protective step yet and a push that fells it must be got up from). The manual ones
+for 0.5 s after the push has ended; otherwise it lasts 10 s (the skeleton: 20 s, for a
+push its step does not catch fells it, and it must be got up from). Each band counts how
+its runs ended: balance alone held, a protective step caught it, it fell and got up, or
+it failed. The manual ones
 (upright, both feet down, COM inside the support, slow) are the physical test in both
 kinds of run, so a learned balance pre-condition does not grade its own runs. The
 real-time factor counts stepping only (the one compile per supervisor is excluded and
@@ -55,10 +57,24 @@ def recover(supervisor: Supervisor, model, force: float, direction: float) -> tu
                               after=PUSH_START + PUSH_DURATION)
 
 
+WAYS = ("balance held", "stepped", "fell and got up", "failed")
+
+
+def recovery_way(ok: bool, chain: list[str]) -> str:
+    """How a push run ended: balance alone held it, a protective step caught it without a
+    fall, it fell and got up, or it did not end balanced."""
+    if not ok:
+        return "failed"
+    if "fall" in chain:
+        return "fell and got up"
+    return "stepped" if "protective-step" in chain else "balance held"
+
+
 def bench_bands(supervisor: Supervisor, model, runs: int, first_seed: int = 0) -> dict:
     out = {}
     for band in PUSH_BANDS:
         successes, chains, sim, wall = 0, collections.Counter(), 0.0, 0.0
+        ways = collections.Counter()
         for seed in range(first_seed, first_seed + runs):
             force, direction = random_push(model, seed, band)
             start = time.perf_counter()
@@ -66,12 +82,14 @@ def bench_bands(supervisor: Supervisor, model, runs: int, first_seed: int = 0) -
             wall += time.perf_counter() - start
             sim += seconds
             successes += ok
-            chain = " > ".join(link["controller"] for link in supervisor.record.chain())
-            chains[("ok: " if ok else "FAILED: ") + chain] += 1
+            names = [link["controller"] for link in supervisor.record.chain()]
+            chains[("ok: " if ok else "FAILED: ") + " > ".join(names)] += 1
+            ways[recovery_way(ok, names)] += 1
         out[band] = {"force_range_n": PUSH_BANDS[band], "runs": runs,
                      "seeds": [first_seed, first_seed + runs - 1],
                      "recovered_fraction": round(successes / runs, 3),
                      "real_time_factor": round(sim / wall, 2),
+                     "ways": {way: ways[way] for way in WAYS},
                      "top_chains": dict(chains.most_common(5))}
         print(f"{band:>7}: {successes}/{runs} recovered, real-time factor {sim / wall:.1f}")
     return out

@@ -36,7 +36,7 @@ from mjx_compose import fused
 from mjx_compose.controller import Controller
 from controllers.margins import horizontal, soft_min, upright_margin
 from mjx_compose.physics import Command
-from mjx_compose.sensors import feet_margin, heading_frame, support_centre
+from mjx_compose.sensors import capture_outside, feet_margin, heading_frame, support_centre
 from mjx_compose.model import SUPPORT_GEOMS
 
 
@@ -56,6 +56,9 @@ class BalanceConfig:
     velocity_gain: float = 0.3  # rad per m/s of COM velocity
     max_ankle_offset: float = 0.35  # rad
     hip_lateral_gain: float = 2.0  # rad per m (skeleton only)
+    # m: the capture point this far outside the whole feet is a push the ankles cannot
+    # hold, and the skeleton's protective step must start while it still can (skeleton only)
+    max_capture_outside: float = 0.04
 
 
 def default_config() -> BalanceConfig:
@@ -124,8 +127,11 @@ class BalanceController(Controller):
         # One foot, and the whole feet: a heel, toe or foot lifting for a moment is not a
         # loss of balance.
         contacts = sensors.contacts
-        return self._margin(sensors, self.config.expected_slack, feet_margin(self.model, sensors),
-                            contacts.foot_l | contacts.foot_r) > 0.0
+        ok = self._margin(sensors, self.config.expected_slack, feet_margin(self.model, sensors),
+                          contacts.foot_l | contacts.foot_r) > 0.0
+        if self.model.planar:
+            return ok
+        return ok & (capture_outside(self.model, sensors) < self.config.max_capture_outside)
 
     def post(self, sensors, state, memory=None):
         c = self.config

@@ -16,6 +16,7 @@ from controllers.prone_to_kneel import ProneToKneel
 from controllers.protective_step import ProtectiveStep
 from controllers.roll_over import RollOver
 from controllers.sit_to_crouch import SitToCrouch
+from controllers.skeleton_step import SkeletonStep
 from controllers.stand_to_sit import StandToSit
 from controllers.supine_to_kneel import SupineToKneel
 from controllers.walk import Walk
@@ -32,11 +33,12 @@ REGISTRY: dict[str, dict[str, type]] = {
                "plunge-and-roll": PlungeAndRoll},
     # The skeleton's get-up plays the planar poses in its heading frame
     # (`sensors.heading_frame`), after lie-flat where a fall left it rolled onto a side;
-    # lying face up it rolls over onto its front instead of rolling back over its head.
+    # lying face up it rolls over onto its front instead of rolling back over its head;
+    # its protective step is its own (3D, any direction).
     "skeleton": {"default": DefaultController, "balance": BalanceController,
                  "lie-flat": LieFlat, "roll-over": RollOver, "prone-to-kneel": ProneToKneel,
                  "kneel-to-crouch": KneelToCrouch, "crouch-to-stand": CrouchToStand,
-                 "fall": Fall},
+                 "fall": Fall, "protective-step": SkeletonStep},
 }
 
 

@@ -206,6 +206,21 @@ def feet_margin(model: Model, sensors: "Sensors") -> jax.Array:
     return support_margin(model, sensors.com_pos, sensors.support_vertices, everywhere)
 
 
+def capture_point(sensors: "Sensors") -> jax.Array:
+    """(2,) where the COM would come to rest over a point foot: the linear inverted
+    pendulum's capture point, COM + its horizontal velocity / sqrt(g / COM height)."""
+    omega = jnp.sqrt(-GRAVITY[2] / jnp.maximum(sensors.com_pos[2], 0.3))
+    return sensors.com_pos[:2] + sensors.com_vel[:2] / omega
+
+
+def capture_outside(model: Model, sensors: "Sensors") -> jax.Array:
+    """How far (m) the capture point lies outside the whole feet, touching or not
+    (negative: inside)."""
+    point = jnp.concatenate([capture_point(sensors), jnp.zeros(1, jnp.float32)])
+    everywhere = jnp.ones_like(sensors.support_valid)
+    return -support_margin(model, point, sensors.support_vertices, everywhere)
+
+
 def _translational_dofs(model: Model):
     # planar: root_x, root_z slides; skeleton: the free joint's world-frame translation.
     return (np.array([0, -1, 1]) if model.planar else np.array([0, 1, 2]))

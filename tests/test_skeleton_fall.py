@@ -60,8 +60,9 @@ def _first_touch(model, data, parts):
 @pytest.mark.slow
 @pytest.mark.parametrize("direction_deg", [40.0, -65.0])
 def test_pushed_over_it_turns_toward_the_fall_and_lands_on_its_hands(skeleton, direction_deg):
-    """A 400 N push for 0.2 s (large) ahead and to one side of where the figure faces."""
-    names = controller_names("skeleton")
+    """A 400 N push for 0.2 s (large) ahead and to one side of where the figure faces; the
+    fall from standing, without a protective step tried first."""
+    names = [n for n in controller_names("skeleton") if n != "protective-step"]
     supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
     supervisor.reset(*poses.standing_state(skeleton))
     push = pelvis_push(skeleton, 400.0, direction_deg)

@@ -152,10 +152,10 @@ def test_after_a_forward_fall_onto_the_hands_it_gets_up_without_rolling_over(ske
     """Seed 1070's medium push (149 N, 352 degrees: ahead and a little to the right) fells
     it forward onto hands and knees and down onto its chest, arms reaching ahead; with
     only the hands path prone-to-kneel rolled it onto its side twice and it was still down
-    at 20 s."""
+    at 20 s. Without the protective step, which now catches this push."""
     from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
 
-    names = controller_names("skeleton")
+    names = [n for n in controller_names("skeleton") if n != "protective-step"]
     supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
     supervisor.reset(*poses.standing_state(skeleton))
     force, direction = random_push(skeleton, 1070, "medium")
