@@ -21,6 +21,9 @@ Post-conditions (settled): both feet down, upright, COM inside the support polyg
 Expected performance: the pre-conditions with `expected_slack` times looser
   thresholds (the paper's E = P, with room to work): one foot down is enough, and the
   COM is measured against the whole feet rather than only the touching heel/toe points.
+  On the skeleton also the capture point (`sensors.capture_point`) within
+  `max_capture_outside` of the feet: beyond it the ankles and hips cannot hold the push,
+  and the protective step takes over while it still can.
 Nominal state: standing at the equilibrium lean, at rest.
 """
 
