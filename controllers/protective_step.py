@@ -41,13 +41,12 @@ import numpy as np
 
 from controllers import poses
 from controllers.legs import PlanarLegs
-from mjx_compose import fused
+from mjx_compose import fused, sensors as sensing
 from mjx_compose.controller import Controller
 from mjx_compose.model import SUPPORT_GEOMS
 from controllers.margins import (ankle_com_offset, both_feet_down, horizontal, sign_margin,
                                  soft_min, upright_margin)
 from mjx_compose.physics import Command, joint_angles
-from mjx_compose.sensors import GRAVITY
 
 
 @dataclass(frozen=True)
@@ -100,8 +99,8 @@ class StepMemory(NamedTuple):
 
 
 def capture_point(sensors) -> jax.Array:
-    omega = jnp.sqrt(-GRAVITY[2] / jnp.maximum(sensors.com_pos[2], 0.3))
-    return sensors.com_pos[0] + sensors.com_vel[0] / omega
+    """The capture point's x (the planar robot moves in x-z)."""
+    return sensing.capture_point(sensors)[0]
 
 
 def feet_extent(sensors):
