@@ -632,8 +632,9 @@ def describe(result: dict) -> str:
             lines.append("fell on the way (the pelvis came below "
                          f"{FALLEN_PELVIS_HEIGHT} m)")
     if result["model"] == "skeleton":
-        lines.append("(the skeleton's repertoire so far: balance, the fall, the get-up "
-                     "(rolling over from its back) and default; it does not step yet)")
+        lines.append("(the skeleton's repertoire so far: balance, the protective step, the "
+                     "fall, the get-up (rolling over from its back) and default; it does not "
+                     "sit on a chair or kip yet)")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:
