@@ -117,14 +117,19 @@ def test_bad_training_arguments_exit_2_and_write_nothing(data_dir, tmp_path, arg
     assert not out.exists()
 
 
-def test_single_class_dataset_is_refused(data_dir, tmp_path):
-    folder = tmp_path / "one-class"
+def _all_ended(data_dir, folder, outcome):
+    """A copy of the dataset in which every sample ended with `outcome`."""
     shutil.copytree(data_dir, folder)
     for shard in folder.glob("shard-*.npz"):
         with np.load(shard) as f:
             arrays = {k: f[k] for k in f.files}
-        arrays["outcome"] = np.full_like(arrays["outcome"], sampler.FAILURE)
+        arrays["outcome"] = np.full_like(arrays["outcome"], outcome)
         np.savez(shard, **arrays)
+    return folder
+
+
+def test_single_class_dataset_is_refused(data_dir, tmp_path):
+    folder = _all_ended(data_dir, tmp_path / "one-class", sampler.FAILURE)
     result = cli("train", "--data", str(folder), "--out", str(tmp_path / "pre"))
     assert result.returncode == 2 and "single class" in result.stderr
 
@@ -135,13 +140,7 @@ def test_a_dataset_whose_samples_all_ended_alike_gets_a_constant_precondition(da
     its starts were perturbed: the data's answer wherever the pre-condition is asked."""
     from learning import train
 
-    folder = tmp_path / "one-class"
-    shutil.copytree(data_dir, folder)
-    for shard in folder.glob("shard-*.npz"):
-        with np.load(shard) as f:
-            arrays = {k: f[k] for k in f.files}
-        arrays["outcome"] = np.full_like(arrays["outcome"], sampler.SUCCESS)
-        np.savez(shard, **arrays)
+    folder = _all_ended(data_dir, tmp_path / "one-class", sampler.SUCCESS)
     result = train.train_constant(folder, tmp_path / "pre")
     assert result["constant"] == "every sample succeeded" and result["n_support"] == 0
     assert result["validation"]["recall"] == 1.0
