@@ -27,6 +27,8 @@ from mjx_compose.errors import UserError
 BACKENDS = ("jax", "sklearn")
 # Thresholds keep at least this share of the held-out successes (see metrics.choose_threshold).
 MIN_RECALL = 0.5
+# Fewer samples of a class than this cannot be split into training and held-out parts.
+MIN_CLASS = 5
 
 
 def _check_classes(y) -> None:
@@ -34,7 +36,7 @@ def _check_classes(y) -> None:
         raise UserError("the dataset holds a single class; a classifier needs successes and "
                         "failures (widen the sampler's bounds)")
     counts = np.bincount((y > 0).astype(int), minlength=2)
-    if counts.min() < 5:
+    if counts.min() < MIN_CLASS:
         raise UserError(f"too few samples of one class ({counts.min()}) to split for training")
 
 
@@ -180,24 +182,28 @@ def train(data, out, kernel="rbf", backend="jax", C=1.0, gamma="scale", class_we
 
 
 def train_constant(data, out, seed=0) -> dict:
-    """Saves the pre-condition of a dataset whose samples all ended alike: its margin is
-    +1 where every sample succeeded (-1 where every one failed) wherever it is asked, so
-    inside the region the data cover (the supervisor's domain) it says what the data
-    said. Reported on the same held-out split as `train`."""
+    """Saves the pre-condition of a dataset whose samples all ended alike (but for fewer
+    than `MIN_CLASS`): its margin is +1 where they succeeded (-1 where they failed)
+    wherever it is asked, so inside the region the data cover (the supervisor's domain) it
+    says what the data said. Reported on the same held-out split as `train`."""
     x, y, meta = _load(data)
-    success = bool(np.all(y > 0))
-    if len(np.unique(y)) != 1:
+    successes = int(np.sum(y > 0))
+    success = successes > len(y) - successes
+    exceptions = len(y) - successes if success else successes
+    if exceptions >= MIN_CLASS:
         raise UserError("the dataset holds both classes; train a classifier on it")
     fit_rows, val_rows = train_test_split(np.arange(len(y)), test_size=0.25, random_state=seed)
     mean, scale = _scaling(x[fit_rows])
     sign = 1.0 if success else -1.0
     at_threshold = metrics.report(np.full(len(val_rows), sign), y[val_rows], 0.0)
-    info = {"backend": "constant", "constant": "every sample succeeded" if success
-            else "every sample failed", "train_seconds": 0.0, "n_train": int(len(fit_rows)),
+    said = "every sample " + ("succeeded" if success else "failed")
+    if exceptions:
+        said = f"{said} but {exceptions} of {len(y)}"
+    info = {"backend": "constant", "constant": said, "train_seconds": 0.0, "n_train": int(len(fit_rows)),
             "n_validation": int(len(val_rows)), "validation": at_threshold,
             "threshold_on": "every held-out sample", "validation_marked": at_threshold,
             "dataset": [str(d) for d in data] if isinstance(data, (list, tuple)) else str(data),
-            "n_samples": int(len(y)), "base_rate": float(success), "C": None, "gamma": "1"}
+            "n_samples": int(len(y)), "base_rate": successes / len(y), "C": None, "gamma": "1"}
     n_features = len(meta["feature_names"])
     # One support vector with a zero weight: the margin is the intercept everywhere.
     pre = LearnedPrecondition(

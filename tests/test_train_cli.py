@@ -151,6 +151,25 @@ def test_a_dataset_whose_samples_all_ended_alike_gets_a_constant_precondition(da
         train.train_constant(data_dir, tmp_path / "other")
 
 
+def test_a_dataset_with_too_few_of_one_class_to_split_gets_a_constant_precondition(
+        data_dir, tmp_path):
+    """`train` cannot hold out fewer than `MIN_CLASS` failures; the constant says what
+    all the others said and reports the exceptions on the held-out part."""
+    from learning import train
+
+    folder = _all_ended(data_dir, tmp_path / "almost", sampler.SUCCESS)
+    shard = sorted(folder.glob("shard-*.npz"))[0]
+    with np.load(shard) as f:
+        arrays = {k: f[k] for k in f.files}
+    arrays["outcome"][:train.MIN_CLASS - 1] = sampler.FAILURE
+    np.savez(shard, **arrays)
+    n = len(dataset.load(folder)[1])
+    result = train.train_constant(folder, tmp_path / "pre")
+    assert result["constant"] == f"every sample succeeded but {train.MIN_CLASS - 1} of {n}"
+    assert result["base_rate"] == (n - train.MIN_CLASS + 1) / n
+    assert result["validation"]["recall"] == 1.0
+
+
 def test_without_a_C_train_keeps_the_candidate_with_the_best_cross_validated_recall(
         data_dir, tmp_path):
     from learning import train

@@ -200,7 +200,7 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                          config, row, progress)
             own_groups[name][str(folder / "data" / key)] = groups  # and its wider samples
         if _one_class(_datasets(out, name, r)):
-            say(f"  every {name} sample ended alike: {settings.n} more with the nominal-state "
+            say(f"  (almost) every {name} sample ended alike: {settings.n} more with the nominal-state "
                 f"perturbation (0.3 s, up to 250 N)")
             for scene, chosen, groups, n in plans:
                 key = start_key(name, scene)
@@ -215,7 +215,7 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
         data = [path for _, path in data]
         result = _trained(folder / "preconditions" / name, data)
         if result is None and _one_class(_datasets(out, name, r)):
-            say(f"  every {name} sample still ended alike: its pre-condition says so "
+            say(f"  (almost) every {name} sample still ended alike: its pre-condition says so "
                 f"wherever its data reach")
             result = train.train_constant(data, folder / "preconditions" / name,
                                           seed=settings.seed)
@@ -322,8 +322,12 @@ def _datasets(out: pathlib.Path, name: str, r: int) -> list:
 
 
 def _one_class(data: list) -> bool:
+    """Whether too few samples of one class (`train.MIN_CLASS`) ended otherwise to train on."""
+    from learning import train
+
     metas = [json.loads((path / "meta.json").read_text()) for _, path in data]
-    return not (sum(m["n_success"] for m in metas) and sum(m["n_failure"] for m in metas))
+    return min(sum(m["n_success"] for m in metas),
+               sum(m["n_failure"] for m in metas)) < train.MIN_CLASS
 
 
 # Shares of a controller's start set: its own hand-over states, the other controllers'
