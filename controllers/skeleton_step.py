@@ -16,7 +16,9 @@ at the standing lean, facing the heading, moved toward putting the COM over the 
 foot, as high as the front leg reaches. The rear foot unloads; `transfer_time` later, or
 as soon as it lifts, it steps up beside the front one, to where the capture point will be
 across the heading (the skeleton's feet cannot roll, so the feet must bracket it), and
-the body stands on both feet with the COM between them until balance takes over.
+the body stands on both feet with the COM between them until balance takes over. A
+closing step that had to land ahead of the front foot leaves the feet apart; once the
+figure has slowed over them (or the other foot lifts) that one steps up beside it.
 
 Pre-conditions: standing (a foot down, pelvis above `min_height`, within `max_tilt_deg` of
   vertical), the capture point outside the feet by at least `min_outside` and at most
@@ -29,8 +31,8 @@ Expected performance: the pelvis within `max_tilt_deg` + 15 deg of vertical and 
   `swing_time` + 0.3 s, the capture point back within `max_outside` of the feet
   `settle_time` s after each touchdown (else a new bid takes another step), and caught
   within `time_limit` s.
-Nominal state: standing at the equilibrium lean, moving forward at `nominal_speed` (the
-  capture point beyond the toes, as after a medium push).
+Nominal state: standing at the equilibrium lean, toppling forward about the ankles with
+  the COM at `nominal_speed` (the capture point beyond the toes, as after a medium push).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from controllers import poses
@@ -135,6 +138,31 @@ def _upright_quat(forward, lean: float) -> jax.Array:
     cy, sy = jnp.cos(yaw / 2), jnp.sin(yaw / 2)
     cp, sp = np.cos(lean / 2), np.sin(lean / 2)
     return jnp.stack([cy * cp, -sy * sp, cy * sp, sy * cp])
+
+
+def toppling_state(model, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Standing, the figure above the ankles rotating forward about them so its COM moves
+    at `speed` m/s, the feet still: how a push from behind leaves a figure whose feet have
+    not yet moved."""
+    mj = model.mj_model
+    qpos, qvel = poses.standing_state(model)
+    data = mujoco.MjData(mj)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(mj, data)
+    feet = [mj.body(name).id for name in ("foot_l", "foot_r")]
+    pivot = np.mean([data.xpos[b] for b in feet], axis=0)
+    omega = np.array([0.0, 1.0, 0.0]) * speed / (data.subtree_com[0][2] - pivot[2])
+    root = mj.body("pelvis").id
+    qvel = qvel.copy()
+    qvel[:3] = np.cross(omega, data.xpos[root] - pivot)
+    qvel[3:6] = data.xmat[root].reshape(3, 3).T @ omega
+    for body in feet:  # the legs' joints turn so that each foot stays where it is
+        jacp, jacr = np.zeros((3, mj.nv)), np.zeros((3, mj.nv))
+        mujoco.mj_jacBody(mj, data, jacp, jacr, body)
+        jac = np.vstack([jacp, jacr])
+        leg = [i for i in range(6, mj.nv) if np.any(jac[:, i])]
+        qvel[leg] = -np.linalg.lstsq(jac[:, leg], jac[:, :6] @ qvel[:6], rcond=None)[0]
+    return qpos, qvel
 
 
 class SkeletonStep(Controller):
@@ -274,6 +302,14 @@ class SkeletonStep(Controller):
         close_now = (memory.phase == TRANSFER) & (memory.phase_time >= c.transfer_time) & (
             settled_over_front | ~rear_down)
         together = self._feet_apart(sensors) < c.together
+        # A closing step that landed ahead of the front foot leaves the feet apart: once
+        # the figure has slowed over them, or the other foot lifts, that one steps up.
+        slowed = horizontal(sensors.com_vel) < c.close_com_speed
+        gather_now = (memory.phase == CLOSED) & (memory.phase_time >= c.transfer_time) \
+            & ~together & (slowed | ~jnp.where(front_right, sensors.contacts.foot_r,
+                                               sensors.contacts.foot_l))
+        front_right = front_right ^ gather_now
+        close_now = close_now | gather_now
         phase = jnp.where(landed_now, jnp.where((memory.phase == SWING) & ~together,
                                                 TRANSFER, CLOSED), memory.phase)
         phase = jnp.where(close_now, CLOSING, phase)
@@ -362,8 +398,4 @@ class SkeletonStep(Controller):
         return target
 
     def nominal_state(self, model=None):
-        model = model or self.model
-        qpos, qvel = poses.standing_state(model)
-        qvel = qvel.copy()
-        qvel[0] = self.config.nominal_speed
-        return qpos, qvel
+        return toppling_state(model or self.model, self.config.nominal_speed)

@@ -8,7 +8,7 @@ import pytest
 from controllers import make_controller, poses
 from controllers.legs import SkeletonLegs
 from controllers.registry import controller_names
-from controllers.skeleton_step import CLOSED, SWING, TRANSFER, SkeletonStep
+from controllers.skeleton_step import CLOSED, SWING, TRANSFER, SkeletonStep, toppling_state
 from mjx_compose import sensors as sensing
 from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, run_until_balanced
 from mjx_compose.supervisor import Supervisor
@@ -26,6 +26,22 @@ def _moving(model, speed):
     qvel = qvel.copy()
     qvel[0] = speed
     return qpos, qvel
+
+
+def test_its_nominal_state_topples_forward_about_the_still_feet(skeleton):
+    mj = skeleton.mj_model
+    data = mujoco.MjData(mj)
+    data.qpos[:], data.qvel[:] = toppling_state(skeleton, 0.6)
+    mujoco.mj_forward(mj, data)
+    for foot in ("foot_l", "foot_r"):
+        velocity = np.zeros(6)
+        mujoco.mj_objectVelocity(mj, data, mujoco.mjtObj.mjOBJ_BODY, mj.body(foot).id,
+                                 velocity, 0)
+        np.testing.assert_allclose(velocity, 0.0, atol=1e-4)
+    com_velocity = np.zeros((3, mj.nv))
+    mujoco.mj_jacSubtreeCom(mj, data, com_velocity, 0)
+    forward, sideways, _ = com_velocity @ data.qvel
+    assert abs(forward - 0.6) < 0.02 and abs(sideways) < 1e-3
 
 
 def test_it_is_in_the_skeletons_repertoire_below_balance_above_the_fall(skeleton):
@@ -108,3 +124,24 @@ def test_a_push_no_stance_holds_is_caught_by_a_step_without_a_fall(skeleton, for
                      zip(SkeletonLegs.sensed_ankles(end), start_feet)])
     assert moved > 0.25  # both feet stepped toward the push
     assert np.linalg.norm(np.subtract(*SkeletonLegs.sensed_ankles(end))) < 0.35
+
+
+@pytest.mark.slow
+def test_from_its_nominal_state_it_reaches_its_post_conditions(skeleton):
+    """Toppling forward at 0.6 m/s: a step, a closing step that has to land ahead of the
+    front foot, and the other foot stepping up beside it."""
+    names = controller_names("skeleton")
+    supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
+    step = make_controller(skeleton, "protective-step")
+    supervisor.reset(*step.nominal_state(), only="protective-step")
+    reached = False
+    for _ in range(int(step.config.time_limit / skeleton.dt)):
+        out = supervisor._call(supervisor.active, False)
+        reached = bool(out.done)
+        assert out.ok or reached, "it failed before reaching its post-conditions"
+        if reached:
+            break
+        supervisor.step()
+    assert reached
+    left, right = SkeletonLegs.sensed_ankles(sensing.read(skeleton, supervisor.data))
+    assert left[0] > 0.6 and right[0] > 0.6  # both feet stepped forward
