@@ -55,9 +55,12 @@ def learn_summary(preconditions) -> dict | None:
     except (OSError, json.JSONDecodeError):
         return None
     settings = r.get("settings", {})
+    controllers = [{key: row.get(key) for key in ("controller", "samples", "base_rate",
+                                                  "precision", "recall", "support_vectors")}
+                   for row in r.get("controllers", [])]
     return {"rounds": settings.get("rounds"), "runs": settings.get("runs"),
-            "stunt_runs": settings.get("stunt_runs"),
-            "total_s": r.get("total_s", r.get("wall_s"))}
+            "stunt_runs": settings.get("stunt_runs"), "n": settings.get("n"),
+            "total_s": r.get("total_s", r.get("wall_s")), "controllers": controllers}
 
 
 def envelope(benchmark: str, results: dict) -> dict:

@@ -337,7 +337,37 @@ def skeleton_push_lines() -> list[str]:
             f"per band, seeds {b['seeds'][0]}-{b['seeds'][1]}, no tuning looked at: {ranges}; "
             f"`mjx-compose run --model skeleton --scenario push-recovery`), the skeleton ended "
             f"upright and balanced within {r['seconds']:g} s in {recovered} "
-            f"({' / '.join(bands)})" + _ways(bands) + ".", ""]
+            f"({' / '.join(bands)})" + _ways(bands) + "." + _skeleton_learned_only(env), ""]
+
+
+def _skeleton_learned_only(env: dict) -> str:
+    r = env["results"]
+    learned, learn = r.get("learned-only"), r.get("learn")
+    if not learned or not learn:
+        return ""
+    bands = learned["bands"]
+    recovered = " / ".join(f"{_pct(v['recovered_fraction'])}%" for v in bands.values())
+    held_out = ", ".join(
+        f"{c['controller']} {c['precision']:.2f} / {c['recall']:.2f}"
+        + (" (constant)" if not c["support_vectors"] else "") for c in learn["controllers"])
+    return (f" With learned pre-conditions alone (`mjx-compose learn --model skeleton "
+            f"--rounds {learn['rounds']} --runs {learn['runs']} --n {learn['n']}`, "
+            f"{learn['total_s'] / 60:.0f} minutes; then `run ... --preconditions DIR "
+            f"--learned-only`), on the same pushes: {recovered}" + _ways(bands)
+            + f". Their held-out precision / recall: {held_out}." + _failed_chains(bands))
+
+
+def _failed_chains(bands: dict) -> str:
+    """The most frequent chain of the runs that did not end balanced, per band."""
+    parts = []
+    for name, b in bands.items():
+        failed = [(n, chain) for chain, n in b["top_chains"].items()
+                  if chain.startswith("FAILED: ")]
+        if failed:
+            n, chain = failed[0]
+            parts.append(f"{name} {n} x {chain.removeprefix('FAILED: ')}")
+    return (" The most frequent chain among the runs that did not end balanced: "
+            + "; ".join(parts) if parts else "")
 
 
 def _ways(bands: dict) -> str:
@@ -469,8 +499,10 @@ def readme_block() -> str:
              "runs/planar-learned`, `python benchmarks/label_noise.py --learned "
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
              "`python benchmarks/repertoire.py`, `python benchmarks/getup.py --model planar` "
-             "and `--model skeleton`, `python benchmarks/supervisor.py --model skeleton "
-             "--first-seed 9000 --variants manual`, "
+             "and `--model skeleton`, `mjx-compose learn --model skeleton --out "
+             "runs/skeleton-learned --rounds 1 --runs 50 --n 1024` then `python "
+             "benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants "
+             "manual,learned-only --preconditions runs/skeleton-learned/preconditions`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]

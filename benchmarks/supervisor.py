@@ -11,7 +11,8 @@ tick and of the bid inside it, and the same run's physics alone in MuJoCo C
     # pushes the controllers were never tuned on (the default seeds 0-99 were looked at):
     python benchmarks/supervisor.py --first-seed 2000 --out benchmarks/results/supervisor_2000.json
     # the skeleton (supervisor_skeleton.json), on pushes no tuning looked at:
-    python benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants manual
+    python benchmarks/supervisor.py --model skeleton --first-seed 9000 \
+        --variants manual,learned-only --preconditions runs/skeleton-learned/preconditions
 
 A run stops early once balance has held the figure with its manual pre-conditions true
 for 0.5 s after the push has ended; otherwise it lasts 10 s (the skeleton: 20 s, for a
