@@ -13,7 +13,9 @@ Pre-conditions: lying (pelvis lower than `max_height`), nearly at rest (COM spee
   that far from horizontal).
 Post-conditions: flat (rolled less than `flat_roll_deg`) in the star, the COM slower than
   0.1 m/s, after `settle_time` s.
-Expected performance: it lies flat within `time_limit` s.
+Expected performance: it lies flat within `time_limit` s, the figure on the ground all
+  along (pelvis lower than `max_lying_height`) and rolled when it starts (not flat within
+  its first `start_window` s): started standing, or already flat, it has nothing to do.
 Nominal state: face down, rolled 45 degrees (the left side up), at rest (`rolled_state`).
 """
 
@@ -32,6 +34,8 @@ from controllers.margins import horizontal, soft_min
 @dataclass(frozen=True)
 class LieFlatConfig:
     max_height: float = 0.35  # m, pelvis
+    max_lying_height: float = 0.5  # m, pelvis: higher, the figure is not lying
+    start_window: float = 0.1  # s
     max_speed: float = 0.3  # m/s, COM
     min_roll_deg: float = 20.0
     flat_roll_deg: float = 10.0
@@ -98,7 +102,11 @@ class LieFlat(PoseController):
                 & (memory.elapsed > self.config.settle_time))
 
     def expected(self, sensors, state, memory):
-        return memory.elapsed < self.config.time_limit
+        c = self.config
+        flat_at_start = (memory.elapsed < c.start_window) & (jnp.abs(roll(sensors))
+                                                             < self._flat_roll)
+        return ((memory.elapsed < c.time_limit) & (sensors.pelvis_pos[2] < c.max_lying_height)
+                & ~flat_at_start)
 
     def nominal_state(self, model=None):
         return rolled_state(model or self.model)

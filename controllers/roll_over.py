@@ -19,7 +19,9 @@ Pre-conditions: lying face up (pelvis facing within `max_face_angle_deg` of stra
 Post-conditions: lying face down (pelvis facing within `face_down_deg` of straight down),
   low and slower than 0.1 m/s, with the hands in beside the shoulders for `hands_in_hold`
   s: the start of prone-to-kneel's hands path.
-Expected performance: it lies face down with the hands in within `time_limit` s.
+Expected performance: it lies face down with the hands in within `time_limit` s, the
+  figure on the ground all along (pelvis lower than `max_lying_height`) and not face down
+  within its first `start_window` s (started there, it has nothing to do).
 Nominal state: lying face up at rest, arms by the sides (`poses.lying_state`).
 """
 
@@ -40,6 +42,8 @@ from controllers.prone_to_kneel import lying_margin
 class RollOverConfig:
     max_face_angle_deg: float = 50.0
     max_height: float = 0.35  # m, pelvis
+    max_lying_height: float = 0.5  # m, pelvis: higher, the figure is not lying
+    start_window: float = 0.1  # s
     max_speed: float = 0.3  # m/s, COM
     face_down_deg: float = 30.0
     time_limit: float = 6.0  # s: the roll and the hands in take about 4.9
@@ -135,7 +139,11 @@ class RollOver(PoseController):
                 & (jnp.linalg.norm(sensors.com_vel) < 0.1) & hands_in)
 
     def expected(self, sensors, state, memory):
-        return memory.elapsed < self.config.time_limit
+        c = self.config
+        face_down_at_start = (memory.elapsed < c.start_window) & (sensors.facing[2]
+                                                                  < -self._face_down)
+        return ((memory.elapsed < c.time_limit) & (sensors.pelvis_pos[2] < c.max_lying_height)
+                & ~face_down_at_start)
 
     def nominal_state(self, model=None):
         return poses.lying_state(model or self.model, face_down=False)

@@ -40,6 +40,29 @@ def test_it_bids_only_for_a_figure_lying_rolled_onto_a_side(skeleton):
     assert _margin(skeleton, "lie-flat", *poses.standing_state(skeleton)) < 0
 
 
+def _expected(model, name, qpos, qvel, elapsed=0.0) -> bool:
+    data = mujoco.MjData(model.mj_model)
+    data.qpos[:], data.qvel[:] = qpos, qvel
+    mujoco.mj_forward(model.mj_model, data)
+    controller = make_controller(model, name)
+    memory = controller.init_memory()._replace(elapsed=np.float32(elapsed))
+    return bool(controller.expected(sensing.read(model, data), None, memory))
+
+
+@pytest.mark.parametrize("name", ["lie-flat", "roll-over"])
+def test_started_standing_or_already_at_its_end_it_reports_failure(skeleton, name):
+    """Otherwise every sample succeeds (a standing figure collapses and ends lying; a
+    flat, or face-down, one is there already) and a learned pre-condition says yes
+    everywhere, to a figure still falling and to one it has just laid flat."""
+    start = rolled_state(skeleton, 45.0) if name == "lie-flat" else poses.lying_state(
+        skeleton, face_down=False)
+    at_end = poses.lying_state(skeleton, face_down=True)
+    assert _expected(skeleton, name, *start)
+    assert not _expected(skeleton, name, *poses.standing_state(skeleton))
+    assert not _expected(skeleton, name, *at_end)
+    assert _expected(skeleton, name, *at_end, elapsed=1.0)  # it got there itself
+
+
 def test_it_is_the_skeletons_alone(planar):
     assert "lie-flat" not in controller_names("planar")
     with pytest.raises(ValueError, match="cannot roll"):

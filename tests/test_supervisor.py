@@ -86,6 +86,30 @@ def test_failure_starts_a_new_bid(planar):
     assert any("brittle -> backup (failure)" in e.text for e in record.events)
 
 
+class Finisher(Fake):
+    """A Fake that reaches its post-conditions `done_after` s after it wins; its
+    pre-conditions still hold there."""
+
+    def __init__(self, model, name, priority, done_after, sustains=False):
+        super().__init__(model, name, priority)
+        self.done_after, self.sustains = done_after, sustains
+
+    def post(self, sensors, state, memory=None):
+        return memory >= self.done_after
+
+
+def test_a_controller_that_succeeded_hands_over_unless_it_sustains(planar):
+    """Its work is done, whatever its pre-conditions say of its own end (a learned one
+    may say yes there); one that sustains keeps the figure until another bids."""
+    chain, record = run(planar, [make_controller(planar, "default"), Fake(planar, "next", 1.0),
+                                 Finisher(planar, "finisher", 5.0, done_after=0.1)])
+    assert chain == ["finisher", "next"]
+    assert any("finisher -> next (success)" in e.text for e in record.events)
+    chain, _ = run(planar, [make_controller(planar, "default"), Fake(planar, "next", 1.0),
+                            Finisher(planar, "holder", 5.0, done_after=0.1, sustains=True)])
+    assert chain == ["holder"]
+
+
 def test_loop_guard_stops_a_controller_that_fails_at_once(planar):
     chain, record = run(planar, [make_controller(planar, "default"),
                                  Fake(planar, "flaky", 5.0, fail_after=0.0)], seconds=0.4)

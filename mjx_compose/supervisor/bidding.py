@@ -11,12 +11,13 @@ from mjx_compose.controller import Controller
 def decide(index: int, default_index: int, sustains: bool, margins, scores, ok, done):
     """The bid, as the tick computes it for active controller `index`: who is eligible
     (pre-conditions hold and the host's score is not -inf; the active controller not after
-    it failed, and always after it succeeded if it `sustains`), and who wins (highest
+    it failed, after it succeeded always if it `sustains` and never if it does not: its
+    work is done, whatever its pre-conditions say of its own end), and who wins (highest
     score, ties to the controller listed first, `default_index` when nobody is eligible).
     Unrolled over the handful of controllers: on the CPU every reduction is a kernel."""
     allowed = (margins > 0) & (scores > -jnp.inf)
     is_self = np.arange(margins.shape[0]) == index
-    own = (done & ok & sustains) | (fused.any(allowed & is_self) & ok)
+    own = ok & ((done & sustains) | (~done & fused.any(allowed & is_self)))
     eligible = jnp.where(is_self, own, allowed)
     winner, best = jnp.int32(default_index), jnp.float32(-jnp.inf)
     for i in range(margins.shape[0]):

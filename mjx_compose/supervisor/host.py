@@ -185,8 +185,10 @@ class Supervisor:
             self._bid_order[key] = order
         for c in order:
             own = c == active
-            if own and done and ok and sustains:
-                return c
+            if own and done:
+                if ok and sustains:
+                    return c
+                continue
             slot = self._slot_of[c]
             if slot is None:
                 allowed = margins[c] > 0
