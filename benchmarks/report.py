@@ -552,7 +552,10 @@ def results_page() -> str:
             if r:
                 out.append(f"- {label}: one tick {r['tick_us']} us, one bid {r['bid_us']} us; "
                            f"MuJoCo C alone on the same run, real-time factor "
-                           f"{r['mujoco_c_real_time_factor']}")
+                           f"{r['mujoco_c_real_time_factor']}"
+                           + (f" (run on its own: `{r['run']['command']}`, commit "
+                              f"{r['run']['commit'][:7]}, {r['run']['date'][:10]})"
+                              if "run" in r else ""))
         if name == "supervisor_skeleton":
             bands = env["results"]["manual"]["bands"]
             out += ["", "Its most frequent chains, per band:", ""]

@@ -199,8 +199,9 @@ def train_constant(data, out, seed=0) -> dict:
     said = "every sample " + ("succeeded" if success else "failed")
     if exceptions:
         said = f"{said} but {exceptions} of {len(y)}"
-    info = {"backend": "constant", "constant": said, "train_seconds": 0.0, "n_train": int(len(fit_rows)),
-            "n_validation": int(len(val_rows)), "validation": at_threshold,
+    info = {"backend": "constant", "constant": said, "train_seconds": 0.0,
+            "n_train": int(len(fit_rows)), "n_validation": int(len(val_rows)),
+            "validation": at_threshold,
             "threshold_on": "every held-out sample", "validation_marked": at_threshold,
             "dataset": [str(d) for d in data] if isinstance(data, (list, tuple)) else str(data),
             "n_samples": int(len(y)), "base_rate": successes / len(y), "C": None, "gamma": "1"}

@@ -200,8 +200,8 @@ def _round(settings: LearnSettings, out: pathlib.Path, r: int, rows: dict, own_g
                          config, row, progress)
             own_groups[name][str(folder / "data" / key)] = groups  # and its wider samples
         if _one_class(_datasets(out, name, r)):
-            say(f"  (almost) every {name} sample ended alike: {settings.n} more with the nominal-state "
-                f"perturbation (0.3 s, up to 250 N)")
+            say(f"  (almost) every {name} sample ended alike: {settings.n} more with the "
+                f"nominal-state perturbation (0.3 s, up to 250 N)")
             for scene, chosen, groups, n in plans:
                 key = start_key(name, scene)
                 _sample_into(settings, controller, scene, chosen, n, r,
