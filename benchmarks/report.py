@@ -353,7 +353,9 @@ def _skeleton_learned_only(env: dict) -> str:
     return (f" With learned pre-conditions alone (`mjx-compose learn --model skeleton "
             f"--rounds {learn['rounds']} --runs {learn['runs']} --n {learn['n']}`, "
             f"{learn['total_s'] / 60:.0f} minutes; then `run ... --preconditions DIR "
-            f"--learned-only`), on the same pushes: {recovered}" + _ways(bands)
+            f"--learned-only`), on the same pushes (lie-flat's and roll-over's expected "
+            f"performance were mended after seeing its failing chains on these seeds, "
+            f"docs/tuning.md): {recovered}" + _ways(bands)
             + f". Their held-out precision / recall: {held_out}." + _failed_chains(bands))
 
 
