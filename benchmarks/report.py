@@ -356,7 +356,19 @@ def _skeleton_learned_only(env: dict) -> str:
             f"--learned-only`), on the same pushes (lie-flat's and roll-over's expected "
             f"performance were mended after seeing its failing chains on these seeds, "
             f"docs/tuning.md): {recovered}" + _ways(bands)
-            + f". Their held-out precision / recall: {held_out}." + _failed_chains(bands))
+            + "." + _skeleton_unseen() + f" Their held-out precision / recall: {held_out}."
+            + _failed_chains(bands))
+
+
+def _skeleton_unseen() -> str:
+    """The same learned-only benchmark on seeds nothing looked at, where it was run."""
+    env = _read("supervisor_skeleton_9100")
+    if env is None or "learned-only" not in env["results"]:
+        return ""
+    bands = env["results"]["learned-only"]["bands"]
+    seeds = next(iter(bands.values()))["seeds"]
+    recovered = " / ".join(f"{_pct(v['recovered_fraction'])}%" for v in bands.values())
+    return f" On seeds {seeds[0]}-{seeds[1]}, which nothing looked at: {recovered}."
 
 
 def _failed_chains(bands: dict) -> str:
@@ -504,7 +516,9 @@ def readme_block() -> str:
              "and `--model skeleton`, `mjx-compose learn --model skeleton --out "
              "runs/skeleton-learned --rounds 1 --runs 50 --n 1024` then `python "
              "benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants "
-             "manual,learned-only --preconditions runs/skeleton-learned/preconditions`, "
+             "manual,learned-only --preconditions runs/skeleton-learned/preconditions` (and "
+             "`--first-seed 9100 --variants learned-only --out "
+             "benchmarks/results/supervisor_skeleton_9100.json`), "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
