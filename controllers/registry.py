@@ -34,11 +34,13 @@ REGISTRY: dict[str, dict[str, type]] = {
     # The skeleton's get-up plays the planar poses in its heading frame
     # (`sensors.heading_frame`), after lie-flat where a fall left it rolled onto a side;
     # lying face up it rolls over onto its front instead of rolling back over its head;
-    # its protective step is its own (3D, any direction).
+    # its protective step is its own (3D, any direction); it sits on and rises from a
+    # chair with the planar poses too (the props face +x).
     "skeleton": {"default": DefaultController, "balance": BalanceController,
                  "lie-flat": LieFlat, "roll-over": RollOver, "prone-to-kneel": ProneToKneel,
                  "kneel-to-crouch": KneelToCrouch, "crouch-to-stand": CrouchToStand,
-                 "fall": Fall, "protective-step": SkeletonStep},
+                 "fall": Fall, "protective-step": SkeletonStep,
+                 "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch},
 }
 
 

@@ -104,13 +104,19 @@ class SitToCrouch(PoseController):
                            blend=[c.lean_seconds, c.lift_seconds, 0.4],
                            advance_when=[over_feet, None, None])
         self._ankles = np.array(model.flexion_indices("ankle"))
+        # The pelvis's pitch rate: the planar robot's pitch joint; the skeleton's free
+        # joint turning about the pelvis's lateral (y) axis, in the pelvis's frame.
+        self._pitch_dof = 2 if model.planar else 4
+
+    def _pitch_rate(self, state):
+        return state.qvel[self._pitch_dof]
 
     def pre(self, sensors, state):
         c = self.config
         return soft_min(sign_margin(on_seat(sensors)), sign_margin(both_feet_down(sensors)),
                         upright_margin(sensors, c.max_tilt_deg),
                         (c.max_speed - horizontal(sensors.com_vel)) / c.max_speed,
-                        (c.max_pitch_rate - jnp.abs(state.qvel[2])) / c.max_pitch_rate)
+                        (c.max_pitch_rate - jnp.abs(self._pitch_rate(state))) / c.max_pitch_rate)
 
     def post(self, sensors, state, memory=None):
         c = self.config
@@ -118,7 +124,7 @@ class SitToCrouch(PoseController):
         return (both_feet_down(sensors) & ~_others(sensors) & ~on_seat(sensors)
                 & (sensors.com_margin > c.crouched_margin)
                 & (horizontal(sensors.com_vel) < c.crouched_speed)
-                & (jnp.abs(state.qvel[2]) < c.crouched_pitch_rate)
+                & (jnp.abs(self._pitch_rate(state)) < c.crouched_pitch_rate)
                 & (upright_margin(sensors, c.crouched_tilt_deg) > 0)
                 & (h > c.min_height) & (h < c.max_height))
 

@@ -10,7 +10,8 @@ Pre-conditions: standing (both feet down, the pelvis above `min_height` relative
   ground, within `max_tilt_deg` of vertical, the COM inside the support and slower than
   `max_speed`) with a seat behind: the ground profile (`Sensors.ground_profile`) shows a
   surface `min_seat`-`max_seat` m high `seat_behind` m behind the COM and the floor right
-  behind the heels (no seat edge under the feet).
+  behind the heels (no seat edge under the feet); the skeleton also faces the way the
+  props do (+x) within `max_heading_deg`, since its ground profile runs along x.
 Post-conditions: seated: the pelvis or both thighs on the seat, both feet on the floor, the trunk within
   `seated_tilt_deg` of vertical, the COM slower than `seated_speed`.
 Expected performance: nothing but the feet, the pelvis and the thighs touches anything,
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -61,6 +63,7 @@ class StandToSitConfig:
     min_seat: float = 0.35  # m: seat height range
     max_seat: float = 0.6
     seat_behind: float = 0.5  # m: where, behind the COM, the seat must be
+    max_heading_deg: float = 15.0  # the skeleton: its heading off +x (the props' axis)
     lower_seconds: float = 0.8
     sit_seconds: float = 0.7
     settle_seconds: float = 0.4  # the blend into the seated pose
@@ -97,6 +100,15 @@ def sit_pose(model):
 def seated_pose(model):
     return model.pose({"hip": -90, "knee": 90, "ankle": 0, "waist": 5, "shoulder": 15,
                        "elbow": 40})
+
+
+def heading_margin(sensors, max_heading_deg: float) -> jax.Array:
+    """Positive while the figure's heading (square to the pelvis's lateral axis, as
+    `sensors.heading_frame` turns it) is within `max_heading_deg` of +x (normalized)."""
+    lateral = jnp.cross(sensors.up, sensors.facing)
+    forward_x = lateral[1] / jnp.maximum(jnp.linalg.norm(lateral[:2]), 1e-6)
+    cos_limit = np.cos(np.deg2rad(max_heading_deg))
+    return (forward_x - cos_limit) / (1.0 - cos_limit)
 
 
 def seated_state(model) -> tuple[np.ndarray, np.ndarray]:
@@ -137,9 +149,12 @@ class StandToSit(PoseController):
         c = self.config
         seat = sensors.ground_profile[self._seat_at]
         clear = fused.amax(jnp.abs(fused.take(sensors.ground_profile, self._under_feet)))
-        return soft_min(standing_margin(sensors, c.min_height, c.max_tilt_deg, c.max_speed),
-                        (seat - c.min_seat) / 0.05, (c.max_seat - seat) / 0.05,
-                        (0.02 - clear) / 0.02)
+        margins = [standing_margin(sensors, c.min_height, c.max_tilt_deg, c.max_speed),
+                   (seat - c.min_seat) / 0.05, (c.max_seat - seat) / 0.05,
+                   (0.02 - clear) / 0.02]
+        if not self.model.planar:
+            margins.append(heading_margin(sensors, c.max_heading_deg))
+        return soft_min(*margins)
 
     def post(self, sensors, state, memory=None):
         c = self.config

@@ -232,7 +232,8 @@ def test_the_skeleton_run_says_what_its_repertoire_cannot_do_yet():
                       "--push-force", "0", "--seconds", "0.2")
     assert out.returncode == 0, out.stderr[-2000:]
     assert "the protective step" in out.stdout
-    assert "does not sit on a chair or kip yet" in out.stdout
+    assert "sitting on and rising from a chair" in out.stdout
+    assert "it does not kip yet" in out.stdout
 
 
 def test_a_long_run_keeps_a_bounded_record_and_streams_every_step_to_the_recording(tmp_path):

@@ -633,8 +633,8 @@ def describe(result: dict) -> str:
                          f"{FALLEN_PELVIS_HEIGHT} m)")
     if result["model"] == "skeleton":
         lines.append("(the skeleton's repertoire so far: balance, the protective step, the "
-                     "fall, the get-up (rolling over from its back) and default; it does not "
-                     "sit on a chair or kip yet)")
+                     "fall, the get-up (rolling over from its back), sitting on and rising "
+                     "from a chair, and default; it does not kip yet)")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:
