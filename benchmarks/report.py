@@ -340,6 +340,33 @@ def skeleton_push_lines() -> list[str]:
             f"({' / '.join(bands)})" + _ways(bands) + "." + _skeleton_learned_only(env), ""]
 
 
+def chair_lines(model: str) -> list[str]:
+    """Sit-and-rise over random chairs (`benchmarks/chair.py`), where it was run."""
+    env = _read(f"chair_{model}")
+    if env is None:
+        return []
+    r = env["results"]
+    (lo_h, hi_h), (lo_g, hi_g) = r["ranges"]["seat_height"], r["ranges"]["chair_gap"]
+    parts = []
+    for label, name in (("manual", "with manual pre-conditions"),
+                        ("learned_only", "with learned pre-conditions alone")):
+        s = r.get(label)
+        if s:
+            parts.append(f"{name} {_pct(s['sat_and_balanced_share'])}% of {s['runs']} "
+                         f"({s['as_planned']} straight through stand-to-sit > sit-to-crouch > "
+                         f"crouch-to-stand > balance)")
+    failed = r["manual"]["failures"]
+    after = sum(f["sat"] for f in failed)
+    return [f"The {model}'s sit-and-rise (`mjx-compose run --model {model} --scenario "
+            f"sit-and-rise --seat-height H --chair-gap G`: asked to sit at 0.5 s and to rise at "
+            f"4.5 s, 10 s in all), each of seeds {r['seeds'][0]}-{r['seeds'][1]} drawing the "
+            f"seat's height ({lo_h:.2f}-{hi_h:.2f} m) and its front edge's gap behind the "
+            f"ankles ({lo_g:.2f}-{hi_g:.2f} m), no tuning looked at: sat, rose and ended "
+            f"upright and balanced " + "; ".join(parts) + "."
+            + (f" With manual ones, {after} of the {len(failed)} that did not sat and rose, "
+               f"and then lost balance and stepped or fell." if failed else ""), ""]
+
+
 def _skeleton_learned_only(env: dict) -> str:
     r = env["results"]
     learned, learn = r.get("learned-only"), r.get("learn")
@@ -497,7 +524,7 @@ def readme_block() -> str:
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
              *walk, *stunt, *repertoire_lines(readme=True), *getup_lines("planar"),
-             *getup_lines("skeleton"), *skeleton_push_lines(),
+             *getup_lines("skeleton"), *skeleton_push_lines(), *chair_lines("skeleton"),
              f"Sampler throughput (steps/s), balance on identical perturbed starts"
              f"{_sampler_work(samp_env)}. MJX "
              "simulates only the contact pairs of the geoms a controller may touch the ground "
@@ -514,11 +541,16 @@ def readme_block() -> str:
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
              "`python benchmarks/repertoire.py`, `python benchmarks/getup.py --model planar` "
              "and `--model skeleton`, `mjx-compose learn --model skeleton --out "
-             "runs/skeleton-learned --rounds 1 --runs 50 --n 1024` then `python "
+             "runs/skeleton-learned --rounds 2 --runs 50 --n 1024 --controllers "
+             "balance,crouch-to-stand,fall,kneel-to-crouch,lie-flat,prone-to-kneel,"
+             "protective-step,roll-over` then `python "
              "benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants "
              "manual,learned-only --preconditions runs/skeleton-learned/preconditions` (and "
              "`--first-seed 9100 --variants learned-only --out "
-             "benchmarks/results/supervisor_skeleton_9100.json`), "
+             "benchmarks/results/supervisor_skeleton_9100.json`), `mjx-compose learn --model "
+             "skeleton --out runs/skeleton-chair --rounds 1 --runs 5 --n 1024 --controllers "
+             "stand-to-sit,sit-to-crouch`, both learns' `preconditions/*` in one folder DIR, "
+             "then `python benchmarks/chair.py --model skeleton --preconditions DIR`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
@@ -602,6 +634,16 @@ def results_page() -> str:
             out += ["Stunts not completed:", "", *failures[:12], ""]
     for model in ("planar", "skeleton"):
         out += _getup_section(model)
+    lines = chair_lines("skeleton")
+    if lines:
+        env = _read("chair_skeleton")
+        fails = [f"- {label}, seed {f['seed']} (seat {f['seat_height_m']:.3f} m, gap "
+                 f"{f['chair_gap_m']:.3f} m): {f['chain']}"
+                 for label in ("manual", "learned_only") if env["results"].get(label)
+                 for f in env["results"][label]["failures"]]
+        out += ["## The skeleton on a chair", "", f"`{env.get('command')}` ({_machine(env)})", "",
+                *lines, *(["Runs that did not sit, rise and end balanced:", "", *fails[:12], ""]
+                          if fails else [])]
     lines = repertoire_lines(readme=False)
     if lines:
         env = _read("repertoire")
