@@ -357,14 +357,29 @@ def chair_lines(model: str) -> list[str]:
                          f"crouch-to-stand > balance)")
     failed = r["manual"]["failures"]
     after = sum(f["sat"] for f in failed)
+    refused = [f for f in r.get("learned_only", {}).get("failures", []) if f["refused"]]
     return [f"The {model}'s sit-and-rise (`mjx-compose run --model {model} --scenario "
             f"sit-and-rise --seat-height H --chair-gap G`: asked to sit at 0.5 s and to rise at "
             f"4.5 s, 10 s in all), each of seeds {r['seeds'][0]}-{r['seeds'][1]} drawing the "
             f"seat's height ({lo_h:.2f}-{hi_h:.2f} m) and its front edge's gap behind the "
             f"ankles ({lo_g:.2f}-{hi_g:.2f} m), no tuning looked at: sat, rose and ended "
             f"upright and balanced " + "; ".join(parts) + "."
-            + (f" With manual ones, {after} of the {len(failed)} that did not sat and rose, "
-               f"and then lost balance and stepped or fell." if failed else ""), ""]
+            + (f" With manual ones, of the {len(failed)} that did not, {after} sat and rose, "
+               f"then lost balance and stepped or fell." if failed else "")
+            + (" The learned ones: the eight automatic controllers' from the skeleton's "
+               "push-recovery learn above, stand-to-sit's and sit-to-crouch's from `mjx-compose "
+               "learn --model skeleton --controllers stand-to-sit,sit-to-crouch --rounds 1 "
+               "--runs 5 --n 1024` (sampled from their nominal states on the 0.42 m chair)."
+               if "learned_only" in r else "")
+            + (f" With learned ones alone, {len(refused)} runs sat but were refused the rise: "
+               f"sit-to-crouch's learned pre-condition did not hold within 3 s of the command "
+               f"(it was sampled on the 0.42 m seat only; these sat on seats "
+               f"{_seat_offsets(refused)})." if refused else ""), ""]
+
+
+def _seat_offsets(runs: list[dict]) -> str:
+    offsets = [abs(f["seat_height_m"] - 0.42) * 100 for f in runs]
+    return f"{min(offsets):.1f}-{max(offsets):.1f} cm higher or lower than it"
 
 
 def _skeleton_learned_only(env: dict) -> str:

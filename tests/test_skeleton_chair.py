@@ -48,7 +48,8 @@ def test_it_sits_only_with_its_back_to_the_chair(scene):
 
 def test_seated_it_may_rise_but_not_while_its_pelvis_still_pitches(scene):
     """The settled check reads the skeleton's pitch rate about the pelvis's lateral axis."""
-    rise, sit = make_controller("skeleton", "sit-to-crouch"), make_controller("skeleton", "stand-to-sit")
+    rise = make_controller("skeleton", "sit-to-crouch")
+    sit = make_controller("skeleton", "stand-to-sit")
     qpos, qvel = seated_state(scene)
     sensors, data = _at(scene, qpos, qvel)
     assert bool(sit.post(sensors, data)) and float(rise.pre(sensors, data)) > 0
