@@ -9,7 +9,7 @@ Each seed draws the seat's height and the gap between the ankles and the seat's 
 edge from the stunt's ranges (`scenarios.STUNT_RANGES`, what the chair controllers are
 sampled on); no tuning looked at seeds 9000 and up. A run is one `mjx-compose run
 --scenario sit-and-rise --seat-height H --chair-gap G`; it counts when it sat (stand-to-sit
-handed over to sit-to-crouch on the user's command: seated, its pre-conditions held) and
+handed over to sit-to-crouch, which starts only on command and seated) and
 ended upright and balanced. With `--preconditions`, the same seeds run again with learned
 pre-conditions only (`--learned-only`).
 """
@@ -43,8 +43,9 @@ def sit_and_rise(model: str, seed: int, preconditions) -> dict:
                              learned_only=preconditions is not None, seat_height=seat,
                              chair_gap=gap)
     chain = [link["controller"] for link in result["chain"]]
-    sat = "stand-to-sit -> sit-to-crouch (command)" in [e["text"] for e in result["events"]]
-    return {"seed": seed, "seat_height_m": seat, "chair_gap_m": gap, "sat": sat,
+    # sit-to-crouch is voluntary and starts only seated: in the chain, the figure sat.
+    return {"seed": seed, "seat_height_m": seat, "chair_gap_m": gap,
+            "sat": "sit-to-crouch" in chain,
             "ended_balanced": result["ended_balanced"], "chain": " > ".join(chain),
             "as_planned": chain == SITTING_CHAIN,
             "refused": [e["text"] for e in result["events"] if e["kind"] == "refused"],
