@@ -5,10 +5,10 @@ then crouch-to-stand and balance take over). Writes benchmarks/results/chair_<mo
     python benchmarks/chair.py [--model skeleton] [--runs 100] [--first-seed 9000]
         [--preconditions DIR]
 
-Each seed draws the seat's height and the gap between the ankles and the seat's front
-edge from the stunt's ranges (`scenarios.STUNT_RANGES`, what the chair controllers are
-sampled on); no tuning looked at seeds 9000 and up. A run is one `mjx-compose run
---scenario sit-and-rise --seat-height H --chair-gap G`; it counts when it sat (stand-to-sit
+A run is one `mjx-compose run --scenario chair --seed S`: the seed draws the seat's
+height and the gap between the ankles and the seat's front edge from the stunt's ranges
+(`scenarios.random_chair`, `STUNT_RANGES`: what the chair controllers are sampled on); no
+tuning looked at seeds 9000 and up. A run counts when it sat (stand-to-sit
 handed over to sit-to-crouch, which starts only on command and seated) and
 ended upright and balanced. With `--preconditions`, the same seeds run again with learned
 pre-conditions only (`--learned-only`).
@@ -24,24 +24,16 @@ import numpy as np
 
 import envelope
 import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
-from mjx_compose.app.scenarios import STUNT_RANGES, run_scenario
+from mjx_compose.app.scenarios import STUNT_RANGES, random_chair, run_scenario
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 SITTING_CHAIN = ["balance", "stand-to-sit", "sit-to-crouch", "crouch-to-stand", "balance"]
 
 
-def chair_of(seed: int) -> tuple[float, float]:
-    """The seat height and the chair's gap (m) that `seed` draws."""
-    rng = np.random.default_rng([seed, 4])
-    return (round(float(rng.uniform(*STUNT_RANGES["seat_height"])), 4),
-            round(float(rng.uniform(*STUNT_RANGES["chair_gap"])), 4))
-
-
 def sit_and_rise(model: str, seed: int, preconditions) -> dict:
-    seat, gap = chair_of(seed)
-    result, _ = run_scenario(model, "sit-and-rise", seed, preconditions=preconditions,
-                             learned_only=preconditions is not None, seat_height=seat,
-                             chair_gap=gap)
+    seat, gap = random_chair(seed)
+    result, _ = run_scenario(model, "chair", seed, preconditions=preconditions,
+                             learned_only=preconditions is not None)
     chain = [link["controller"] for link in result["chain"]]
     # sit-to-crouch is voluntary and starts only seated: in the chain, the figure sat.
     return {"seed": seed, "seat_height_m": seat, "chair_gap_m": gap,

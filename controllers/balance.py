@@ -21,9 +21,12 @@ Post-conditions (settled): both feet down, upright, COM inside the support polyg
 Expected performance: the pre-conditions with `expected_slack` times looser
   thresholds (the paper's E = P, with room to work): one foot down is enough, and the
   COM is measured against the whole feet rather than only the touching heel/toe points.
-  On the skeleton also the capture point (`sensors.capture_point`) within
-  `max_capture_outside` of the feet: beyond it the ankles and hips cannot hold the push,
-  and the protective step takes over while it still can.
+  On the skeleton the capture point (`sensors.capture_point`) within
+  `max_capture_outside` of the feet stands in for the COM acceleration: beyond it the
+  ankles and hips cannot hold the push, and the protective step takes over while it still
+  can. (The acceleration is the ground reaction over the mass; on the skeleton's many foot
+  contacts a heel or toe touching down spikes it past 16 m/s^2 for a single 2 ms step while
+  the figure is standing steadily, so as a running check it ended balance on nothing.)
 Nominal state: standing at the equilibrium lean, at rest.
 """
 
@@ -108,19 +111,21 @@ class BalanceController(Controller):
         feet = data.geom_xpos[model.support_geoms, :2].mean(axis=0)
         return data.subtree_com[model.pelvis_body, :2] - feet
 
-    def _margin(self, sensors, slack: float, com_margin, feet_down):
+    def _margin(self, sensors, slack: float, com_margin, feet_down, with_acc: bool = True):
         c = self.config
         both_feet = jnp.where(feet_down, 1.0, -1.0)
         speed = horizontal(sensors.com_vel)
-        acc = horizontal(sensors.com_acc)
-        return soft_min(
+        margins = [
             upright_margin(sensors, c.max_tilt_deg * slack),
             (sensors.pelvis_pos[2] - c.min_height / slack) / 0.1,
             both_feet,
             (com_margin - c.min_com_margin + 0.02 * (slack - 1.0)) / 0.05,
             (c.max_com_speed * slack - speed) / (c.max_com_speed * slack),
-            (c.max_com_acc * slack - acc) / (c.max_com_acc * slack),
-        )
+        ]
+        if with_acc:
+            acc = horizontal(sensors.com_acc)
+            margins.append((c.max_com_acc * slack - acc) / (c.max_com_acc * slack))
+        return soft_min(*margins)
 
     def pre(self, sensors, state):
         contacts = sensors.contacts
@@ -131,7 +136,7 @@ class BalanceController(Controller):
         # loss of balance.
         contacts = sensors.contacts
         ok = self._margin(sensors, self.config.expected_slack, feet_margin(self.model, sensors),
-                          contacts.foot_l | contacts.foot_r) > 0.0
+                          contacts.foot_l | contacts.foot_r, with_acc=self.model.planar) > 0.0
         if self.model.planar:
             return ok
         return ok & (capture_outside(self.model, sensors) < self.config.max_capture_outside)

@@ -140,6 +140,12 @@ def test_an_empty_harvest_is_a_user_error():
         require_handovers(empty, ["fall"])
 
 
+def test_learn_harvests_the_voluntary_controllers_where_each_model_can_use_them():
+    # The planar robot has the whole stunt; the skeleton only the chair's controllers.
+    assert learn_job.voluntary_scenario("planar") == "stunt"
+    assert learn_job.voluntary_scenario("skeleton") == "chair"
+
+
 def _constant_precondition(planar, mean, scale) -> LearnedPrecondition:
     """An RBF machine whose margin is about +1 wherever its (tiny) data region reaches."""
     d = len(feature_names(planar))

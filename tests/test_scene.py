@@ -125,6 +125,18 @@ def test_bad_chair_input_exits_2_with_one_line(args, message):
     assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
 
 
+def test_the_chair_scenario_draws_its_chair_from_the_seed_within_the_sampled_ranges():
+    from mjx_compose.app.scenarios import STUNT_RANGES, scenario_layout
+
+    chairs = {scenario_layout("chair", seed)[:2] for seed in range(20)}
+    assert len(chairs) == 20
+    for seat, gap in chairs:
+        assert STUNT_RANGES["seat_height"][0] <= seat <= STUNT_RANGES["seat_height"][1]
+        assert STUNT_RANGES["chair_gap"][0] <= gap <= STUNT_RANGES["chair_gap"][1]
+    assert scenario_layout("chair", 3) == scenario_layout("chair", 3)
+    assert scenario_layout("chair", 3, seat_height=0.5).seat_height == 0.5
+
+
 def test_stand_to_sit_is_refused_without_a_chair():
     out = cli("run", "--scenario", "push-recovery", "--push-force", "0", "--seconds", "4",
               "--command", "0.5:stand-to-sit", "--json")

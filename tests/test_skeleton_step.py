@@ -70,6 +70,22 @@ def test_balance_gives_up_on_the_skeleton_once_the_ankles_cannot_hold_the_push(s
     assert bool(planar_balance.expected(_read(planar, *_moving(planar, 0.3)), None, None))
 
 
+def test_balance_on_the_skeleton_holds_through_a_heel_strike(skeleton, planar):
+    """Standing still, a heel touching down spikes the ground reaction (the sensed COM
+    acceleration) past twice the pre-condition's bound for one step: the skeleton's
+    balance, which judges a push by its capture point, keeps going; its pre-condition
+    still asks for a calm COM, and the planar robot's expected performance (no capture
+    point) still reads the acceleration."""
+    def spiked(model):
+        still = _read(model, *poses.standing_state(model))
+        return still._replace(com_acc=still.com_acc.at[0].set(25.0))
+
+    balance = make_controller(skeleton, "balance")
+    assert bool(balance.expected(spiked(skeleton), None, None))
+    assert float(balance.pre(spiked(skeleton), None)) < 0.0
+    assert not bool(make_controller(planar, "balance").expected(spiked(planar), None, None))
+
+
 def test_expected_performance_fails_when_the_step_did_not_catch_the_figure(skeleton):
     step = make_controller(skeleton, "protective-step")
     running = _read(skeleton, *_moving(skeleton, 1.5))

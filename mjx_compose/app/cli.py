@@ -359,11 +359,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--walk-distance", type=checks.positive, default=10.0,
                    help="walk: metres to walk before the scenario asks for a stop")
     p.add_argument("--seat-height", type=checks.finite,
-                   help="sit-and-rise, stunt: the chair's seat height, m (0.3-0.7; default "
-                   "0.42, stunt: the seed draws it)")
+                   help="sit-and-rise, chair, stunt: the chair's seat height, m (0.3-0.7; "
+                   "default 0.42, chair and stunt: the seed draws it)")
     p.add_argument("--chair-gap", type=checks.finite,
-                   help="sit-and-rise, stunt: how far behind the ankles the seat's front edge "
-                   "is, m (0-0.5; default 0.2, stunt: the seed draws it)")
+                   help="sit-and-rise, chair, stunt: how far behind the ankles the seat's front "
+                   "edge is, m (0-0.5; default 0.2, chair and stunt: the seed draws it)")
     p.add_argument("--stairs-distance", type=checks.finite,
                    help="plunge, stunt: how far ahead of the ankles the top edge of the stairs "
                    "is, m (default 0.26, stunt: the seed draws it)")
@@ -486,10 +486,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=checks.positive_int, default=ls.runs,
                    help="push-recovery runs harvested per round")
     p.add_argument("--stunt-runs", type=checks.non_negative_int, default=ls.stunt_runs,
-                   help="stunt runs harvested per round (planar; 0: none)")
+                   help="stunt runs harvested per round (the skeleton: chair runs; 0: none)")
     p.add_argument("--first-seed", type=checks.seed, default=ls.first_seed,
-                   help="round R harvests seeds first-seed + (R-1) * runs onwards (the stunt: "
-                   "+ (R-1) * stunt-runs)")
+                   help="round R harvests seeds first-seed + (R-1) * runs onwards (the stunt "
+                   "or chair: + (R-1) * stunt-runs)")
     p.add_argument("--n", type=checks.sample_count, default=ls.n,
                    help="samples per controller per round")
     p.add_argument("--seed", type=checks.seed, default=ls.seed,

@@ -7,10 +7,11 @@ handed over instead). Push recovery: run `seed` draws its push from band
 `BANDS[seed % 3]`, so any run of consecutive seeds cycles through the bands, and a run
 ends once balanced. The stunt (sit, rise, walk, plunge down stairs, get up; a layout
 drawn from its seed) hands the figure to the voluntary controllers as well, and to the
-automatic ones where they follow them. States captured among props are moved into the
-scene their controller is sampled in that fits those props best (`Controller.sample_scenes`,
-`mjx_compose.reframe`: a chair of the nearest seat height); those with no place there are
-dropped.
+automatic ones where they follow them; so, on a model without the stunt, does the chair
+scenario (sit on and rise from a chair its seed draws). States captured among props are
+moved into the scene their controller is sampled in that fits those props best
+(`Controller.sample_scenes`, `mjx_compose.reframe`: a chair of the nearest seat height);
+those with no place there are dropped.
 
 Holds (`learn`'s harvest): while a sustaining controller keeps the figure after its
 post-conditions hold (sit-to-crouch's squat, prone-to-kneel's kneel), waiting for the
@@ -42,7 +43,7 @@ from mjx_compose.starts import StartSet
 from mjx_compose.supervisor import Supervisor, SupervisorConfig
 
 BANDS = ("small", "medium", "large")
-HARVESTED_SCENARIOS = ("push-recovery", "stunt")
+HARVESTED_SCENARIOS = ("push-recovery", "stunt", "chair")
 # The states the evaluation labels: the hand-over and 50/100/200 ms either side.
 EVALUATION_OFFSETS = (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2)
 # For training starts: every 10 ms within 200 ms of a hand-over.

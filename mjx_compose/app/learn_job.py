@@ -3,7 +3,8 @@ sampled where the supervisor hands over (docs/design.md, "Learning where the cha
 over").
 
 Each round harvests hand-over states from push-recovery runs and, on a model with the
-voluntary repertoire, from stunt runs (sit, rise, walk, plunge down stairs, get up; round
+voluntary repertoire, from stunt runs (sit, rise, walk, plunge down stairs, get up; on a
+model with the chair controllers but not the stunt's, chair runs instead; round
 1 under manual pre-conditions, later rounds under the previous round's learned
 pre-conditions alone; with the states of holds, where a sustaining controller waited for
 the next to bid, and of commands waiting for their controller: `harvest`), samples each
@@ -61,7 +62,7 @@ class LearnSettings:
     controllers: tuple
     rounds: int = 4  # each harvests the holds and waits the previous one's learned ones leave
     runs: int = 100  # push-recovery runs harvested per round
-    stunt_runs: int = 40  # stunt runs harvested per round (a model with the stunt's controllers)
+    stunt_runs: int = 40  # stunt (or chair) runs harvested per round: `voluntary_scenario`
     first_seed: int = 0  # round R harvests seeds first_seed + (R-1)*runs ...
     n: int = 2048  # samples per controller per round
     seed: int = 0  # sampler seed of round 1 (round R: seed + R - 1)
@@ -82,11 +83,13 @@ def learnable(model_name: str) -> list[str]:
     return [n for n in controller_names(model_name) if n != "default"]
 
 
-def stunt_harvested(model_name: str) -> bool:
-    """Whether the model has the stunt's controllers, so `learn` harvests stunt runs."""
-    from mjx_compose.app.scenarios import STUNT_CONTROLLERS
+def voluntary_scenario(model_name: str) -> str | None:
+    """The scenario `learn` harvests for the model's voluntary controllers: the stunt where
+    it has the stunt's controllers, else the chair where it has the chair's, else none."""
+    from mjx_compose.app.scenarios import SCENARIO_CONTROLLERS
 
-    return set(STUNT_CONTROLLERS) <= set(learnable(model_name))
+    known = set(learnable(model_name))
+    return next((s for s in ("stunt", "chair") if set(SCENARIO_CONTROLLERS[s]) <= known), None)
 
 
 def check_settings(settings: LearnSettings) -> None:
@@ -442,9 +445,10 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
                                      controller_names(settings.model))
     every = set(learned or ()) >= set(learnable(settings.model))
     plans = [("push-recovery", settings.runs, settings.first_seed, "no")]
-    if settings.stunt_runs and stunt_harvested(settings.model):
+    voluntary = voluntary_scenario(settings.model)
+    if settings.stunt_runs and voluntary:
         # Alone only with every controller learned: the stunt asks for all of them.
-        plans.append(("stunt", settings.stunt_runs, settings.first_seed, "no" if every
+        plans.append((voluntary, settings.stunt_runs, settings.first_seed, "no" if every
                       else "manual"))
     began = time.perf_counter()
     parts, runs = [], {}

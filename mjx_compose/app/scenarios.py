@@ -13,6 +13,8 @@
                  `chair_gap` m behind the ankles, `seat_height` m high); the user asks for
                  stand-to-sit at `SIT_COMMAND` s and for sit-to-crouch `SIT_SECONDS` later;
                  crouch-to-stand and balance take it from there;
+  chair          sit-and-rise on a chair the seed draws (its seat height and gap,
+                 `STUNT_RANGES`: what the chair controllers are sampled on);
   walk           standing and balanced (the seed varies the start: a small forward or
                  backward sway), the user asks for `walk` at `WALK_COMMAND` s and, once the
                  figure has walked `walk_distance` m, for a stop; with a push force or band,
@@ -50,7 +52,8 @@ from mjx_compose.scene import SEAT_HEIGHT, Box, Scene, chair, figure_clear_of, s
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
 SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "getup-random", "sit-and-rise",
-             "walk", "plunge", "stunt")
+             "chair", "walk", "plunge", "stunt")
+SITTING = ("sit-and-rise", "chair")  # the scenarios that sit down and rise
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
 SIT_COMMAND, SIT_SECONDS = 0.5, 4.0  # s
@@ -106,17 +109,20 @@ class Layout(NamedTuple):
 STUNT_CONTROLLERS = ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")
 # The voluntary controllers each scenario asks for.
 SCENARIO_CONTROLLERS = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch"),
+                        "chair": ("stand-to-sit", "sit-to-crouch"),
                         "plunge": ("plunge-and-roll",), "stunt": STUNT_CONTROLLERS}
 
 
 def scenario_layout(scenario: str, seed: int = 0, seat_height=None, chair_gap=None,
                     stairs_distance=None, stair_steps=None, stair_rise=None) -> Layout:
     """The props' layout: the given values; for the rest the scenario's defaults, or for
-    the stunt draws from `seed` (`STUNT_RANGES`)."""
+    the chair and the stunt draw from `seed` (`STUNT_RANGES`)."""
     given = dict(seat_height=seat_height, chair_gap=chair_gap, stairs_distance=stairs_distance,
                  stair_steps=stair_steps, stair_rise=stair_rise)
     if scenario == "sit-and-rise":
         defaults = dict(seat_height=SEAT_HEIGHT, chair_gap=0.2)
+    elif scenario == "chair":
+        defaults = dict(zip(("seat_height", "chair_gap"), random_chair(seed)))
     elif scenario == "plunge":
         defaults = dict(zip(("stair_steps", "stair_rise", "stairs_distance"), PLUNGE_STAIRS))
     elif scenario == "stunt":
@@ -130,11 +136,18 @@ def scenario_layout(scenario: str, seed: int = 0, seat_height=None, chair_gap=No
     for name, value in given.items():
         if value is not None and name not in defaults:
             raise UserError(f"--{name.replace('_', '-')} is for the scenarios with that prop "
-                            f"(sit-and-rise and stunt: chair; plunge and stunt: stairs), "
+                            f"(sit-and-rise, chair and stunt: chair; plunge and stunt: stairs), "
                             f"not {scenario!r}")
     if scenario == "stunt" and not values["stair_steps"]:
         raise UserError("the stunt needs stairs: --stair-steps 1-12")
     return Layout(**values)
+
+
+def random_chair(seed: int) -> tuple[float, float]:
+    """The seat height and the chair's gap (m) the `chair` scenario draws for `seed`."""
+    rng = np.random.default_rng([seed, 4])
+    return (round(float(rng.uniform(*STUNT_RANGES["seat_height"])), 4),
+            round(float(rng.uniform(*STUNT_RANGES["chair_gap"])), 4))
 
 
 def scenario_scene(layout: Layout) -> Scene:
@@ -162,7 +175,7 @@ def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
     """The scenario's start, standing on ground `level` m high where it stands."""
     from controllers import poses
 
-    if scenario in ("push-recovery", "sit-and-rise", "plunge"):
+    if scenario in ("push-recovery", "plunge", *SITTING):
         qpos, qvel = poses.standing_state(model)
     elif scenario in ("walk", "stunt"):
         qpos, qvel = swaying_state(model, seed)
@@ -456,7 +469,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     push, force, direction = None, 0.0, 0.0
     pushed = scenario == "push-recovery" or (scenario == "walk" and (
         push_force is not None or push_band is not None))
-    if scenario == "sit-and-rise":
+    if scenario in SITTING:
         commands = [UserCommand(SIT_COMMAND, "stand-to-sit"),
                     UserCommand(SIT_COMMAND + SIT_SECONDS, "sit-to-crouch"), *commands]
     if scenario == "plunge":
