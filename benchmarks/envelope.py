@@ -63,11 +63,14 @@ def learn_summary(preconditions) -> dict | None:
             "total_s": r.get("total_s", r.get("wall_s")), "controllers": controllers}
 
 
+def provenance() -> dict:
+    """This run's command line, commit and date (for a part of a file run on its own)."""
+    return {"command": " ".join(["python", *sys.argv]), "commit": _commit(),
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+
+
 def envelope(benchmark: str, results: dict) -> dict:
-    return {"format": FORMAT, "benchmark": benchmark,
-            "command": " ".join(["python", *sys.argv]),
-            "commit": _commit(),
-            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    return {"format": FORMAT, "benchmark": benchmark, **provenance(),
             "machine": {"cores": os.cpu_count(), "cpu": _cpu_model(),
                         "platform": platform.platform(), "python": platform.python_version()},
             "versions": {p: _version(p) for p in PACKAGES},

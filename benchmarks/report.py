@@ -196,6 +196,28 @@ def repertoire_lines(readme: bool) -> list[str]:
     return lines
 
 
+def skeleton_repertoire_lines(readme: bool) -> list[str]:
+    """The skeleton's hand-over graph (`benchmarks/repertoire.py --model skeleton`)."""
+    env = _read("repertoire_skeleton")
+    if env is None:
+        return []
+    r = env["results"]
+    s = r["scenarios"]
+    pushes = s["push-recovery"]
+    runs = ", ".join([f"push recovery {sum(b['runs'] for b in pushes.values())}"]
+                     + [f"{name} {s[name]['runs']}" for name in s if name != "push-recovery"])
+    balanced = "; ".join(
+        [f"push {band} {b['ended_balanced']}/{b['runs']}" for band, b in pushes.items()]
+        + [f"{name} {s[name]['ended_balanced']}/{s[name]['runs']}" for name in s
+           if name != "push-recovery"])
+    picture = r["picture"] if readme else pathlib.Path(r["picture"]).name
+    seeds = f"{r.get('first_seed', 9200)}"
+    return [f"The skeleton's repertoire as the supervisor used it: every hand-over in "
+            f"{r['graph']['runs']} runs ({runs}; seeds from {seeds}, no tuning looked at; "
+            f"manual pre-conditions; `python benchmarks/repertoire.py --model skeleton`). "
+            f"Ended balanced: {balanced}.", "", f"![the skeleton's hand-overs]({picture})", ""]
+
+
 def _walk_caption(env: dict) -> str:
     runs = env["results"]["flat"]["runs"]
     return (f"Walk (planar robot, `mjx-compose run --scenario walk`: {runs} seeds, each a "
@@ -358,28 +380,21 @@ def chair_lines(model: str) -> list[str]:
     failed = r["manual"]["failures"]
     after = sum(f["sat"] for f in failed)
     refused = [f for f in r.get("learned_only", {}).get("failures", []) if f["refused"]]
+    learn = r.get("learn")
     return [f"The {model}'s sit-and-rise (`mjx-compose run --model {model} --scenario "
-            f"sit-and-rise --seat-height H --chair-gap G`: asked to sit at 0.5 s and to rise at "
+            f"chair --seed S`: asked to sit at 0.5 s and to rise at "
             f"4.5 s, 10 s in all), each of seeds {r['seeds'][0]}-{r['seeds'][1]} drawing the "
             f"seat's height ({lo_h:.2f}-{hi_h:.2f} m) and its front edge's gap behind the "
             f"ankles ({lo_g:.2f}-{hi_g:.2f} m), no tuning looked at: sat, rose and ended "
             f"upright and balanced " + "; ".join(parts) + "."
             + (f" With manual ones, of the {len(failed)} that did not, {after} sat and rose, "
                f"then lost balance and stepped or fell." if failed else "")
-            + (" The learned ones: the eight automatic controllers' from the skeleton's "
-               "push-recovery learn above, stand-to-sit's and sit-to-crouch's from `mjx-compose "
-               "learn --model skeleton --controllers stand-to-sit,sit-to-crouch --rounds 1 "
-               "--runs 5 --n 1024` (sampled from their nominal states on the 0.42 m chair)."
-               if "learned_only" in r else "")
+            + (f" The learned ones: `{_learn_command(learn)}`, whose harvest ran chair "
+               f"seeds 0-{learn['stunt_runs'] - 1} a round under a supervisor."
+               if "learned_only" in r and learn else "")
             + (f" With learned ones alone, {len(refused)} runs sat but were refused the rise: "
-               f"sit-to-crouch's learned pre-condition did not hold within 3 s of the command "
-               f"(it was sampled on the 0.42 m seat only; these sat on seats "
-               f"{_seat_offsets(refused)})." if refused else ""), ""]
-
-
-def _seat_offsets(runs: list[dict]) -> str:
-    offsets = [abs(f["seat_height_m"] - 0.42) * 100 for f in runs]
-    return f"{min(offsets):.1f}-{max(offsets):.1f} cm higher or lower than it"
+               f"sit-to-crouch's learned pre-condition did not hold within 3 s of the command."
+               if refused else ""), ""]
 
 
 def _skeleton_learned_only(env: dict) -> str:
@@ -392,14 +407,20 @@ def _skeleton_learned_only(env: dict) -> str:
     held_out = ", ".join(
         f"{c['controller']} {c['precision']:.2f} / {c['recall']:.2f}"
         + (" (constant)" if not c["support_vectors"] else "") for c in learn["controllers"])
-    return (f" With learned pre-conditions alone (`mjx-compose learn --model skeleton "
-            f"--rounds {learn['rounds']} --runs {learn['runs']} --n {learn['n']}`, "
+    return (f" With learned pre-conditions alone (`{_learn_command(learn)}`, "
             f"{learn['total_s'] / 60:.0f} minutes; then `run ... --preconditions DIR "
             f"--learned-only`), on the same pushes (lie-flat's and roll-over's expected "
             f"performance were mended after seeing its failing chains on these seeds, "
             f"docs/tuning.md): {recovered}" + _ways(bands)
             + "." + _skeleton_unseen() + f" Their held-out precision / recall: {held_out}."
             + _failed_chains(bands))
+
+
+def _learn_command(learn: dict) -> str:
+    """The skeleton's `learn` command a learn summary (`envelope.learn_summary`) ran."""
+    stunt = f" --stunt-runs {learn['stunt_runs']}" if learn.get("stunt_runs") else ""
+    return (f"mjx-compose learn --model skeleton --rounds {learn['rounds']} --runs "
+            f"{learn['runs']}{stunt} --n {learn['n']}")
 
 
 def _skeleton_unseen() -> str:
@@ -540,6 +561,7 @@ def readme_block() -> str:
              "", *SUPERVISOR_HEAD, *sup, "",
              *walk, *stunt, *repertoire_lines(readme=True), *getup_lines("planar"),
              *getup_lines("skeleton"), *skeleton_push_lines(), *chair_lines("skeleton"),
+             *skeleton_repertoire_lines(readme=True),
              f"Sampler throughput (steps/s), balance on identical perturbed starts"
              f"{_sampler_work(samp_env)}. MJX "
              "simulates only the contact pairs of the geoms a controller may touch the ground "
@@ -556,16 +578,12 @@ def readme_block() -> str:
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
              "`python benchmarks/repertoire.py`, `python benchmarks/getup.py --model planar` "
              "and `--model skeleton`, `mjx-compose learn --model skeleton --out "
-             "runs/skeleton-learned --rounds 2 --runs 50 --n 1024 --controllers "
-             "balance,crouch-to-stand,fall,kneel-to-crouch,lie-flat,prone-to-kneel,"
-             "protective-step,roll-over` then `python "
-             "benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants "
+             "runs/skeleton-learned --rounds 2 --runs 50 --stunt-runs 40 --n 1024` then "
+             "`python benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants "
              "manual,learned-only --preconditions runs/skeleton-learned/preconditions` (and "
              "`--first-seed 9100 --variants learned-only --out "
-             "benchmarks/results/supervisor_skeleton_9100.json`), `mjx-compose learn --model "
-             "skeleton --out runs/skeleton-chair --rounds 1 --runs 5 --n 1024 --controllers "
-             "stand-to-sit,sit-to-crouch`, both learns' `preconditions/*` in one folder DIR, "
-             "then `python benchmarks/chair.py --model skeleton --preconditions DIR`, "
+             "benchmarks/results/supervisor_skeleton_9100.json`), `python benchmarks/chair.py "
+             "--model skeleton --preconditions runs/skeleton-learned/preconditions`, "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]
@@ -664,6 +682,15 @@ def results_page() -> str:
         env = _read("repertoire")
         out += ["## The repertoire's hand-overs", "", f"`{env.get('command')}` "
                 f"({_machine(env)})", "", *lines]
+    lines = skeleton_repertoire_lines(readme=False)
+    if lines:
+        env = _read("repertoire_skeleton")
+        out += ["## The skeleton's hand-overs", "", f"`{env.get('command')}` "
+                f"({_machine(env)})", "", *lines]
+        failed = [f"- {name}, seed {seed}: {chain}" for name, runs in
+                  env["results"]["scenarios"].items() if name != "push-recovery"
+                  for seed, chain in runs["failures"].items()]
+        out += (["Runs that did not end balanced:", "", *failed, ""] if failed else [])
     env = _read("handover")
     if env is not None:
         out += ["## Learned pre-conditions on the states the chain hands over in", "",

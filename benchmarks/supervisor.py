@@ -75,7 +75,7 @@ def bench_bands(supervisor: Supervisor, model, runs: int, first_seed: int = 0) -
     out = {}
     for band in PUSH_BANDS:
         successes, chains, sim, wall = 0, collections.Counter(), 0.0, 0.0
-        ways = collections.Counter()
+        ways, failures = collections.Counter(), {}
         for seed in range(first_seed, first_seed + runs):
             force, direction = random_push(model, seed, band)
             start = time.perf_counter()
@@ -86,12 +86,14 @@ def bench_bands(supervisor: Supervisor, model, runs: int, first_seed: int = 0) -
             names = [link["controller"] for link in supervisor.record.chain()]
             chains[("ok: " if ok else "FAILED: ") + " > ".join(names)] += 1
             ways[recovery_way(ok, names)] += 1
+            if not ok:
+                failures[seed] = " > ".join(names)
         out[band] = {"force_range_n": PUSH_BANDS[band], "runs": runs,
                      "seeds": [first_seed, first_seed + runs - 1],
                      "recovered_fraction": round(successes / runs, 3),
                      "real_time_factor": round(sim / wall, 2),
                      "ways": {way: ways[way] for way in WAYS},
-                     "top_chains": dict(chains.most_common(5))}
+                     "top_chains": dict(chains.most_common(5)), "failures": failures}
         print(f"{band:>7}: {successes}/{runs} recovered, real-time factor {sim / wall:.1f}")
     return out
 
@@ -170,6 +172,19 @@ def physics_peer(supervisor: Supervisor, model, seconds: float = 5.0, start=None
             "supervisor_over_mujoco_c": round(physics / supervised, 3)}
 
 
+VARIANTS = ("manual", "learned", "learned-only")
+
+
+def kept_variants(out: pathlib.Path, model: str) -> dict:
+    """The results already in `out` (for `--add`), or none; refuses another model's."""
+    if not out.exists():
+        return {}
+    kept = envelope.read(out)["results"]
+    if kept.get("model") != model:
+        raise SystemExit(f"{out} holds the {kept.get('model')} robot's results, not {model}'s")
+    return kept
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=100)
@@ -183,9 +198,12 @@ def main() -> None:
     parser.add_argument("--variants", default="manual,learned,learned-only",
                         help="which of manual, learned (manual answers outside the learned "
                         "data), learned-only to run")
+    parser.add_argument("--add", action="store_true",
+                        help="keep the variants already in --out that this run does not "
+                        "rerun; each new one records its own command")
     args = parser.parse_args()
     wanted = args.variants.split(",")
-    unknown = set(wanted) - {"manual", "learned", "learned-only"}
+    unknown = set(wanted) - set(VARIANTS)
     if unknown:
         parser.error(f"unknown variants: {', '.join(sorted(unknown))}")
     model = load_model(args.model)
@@ -194,6 +212,7 @@ def main() -> None:
                                         else f"supervisor_{args.model}.json")
     results = {"model": args.model, "seconds": SECONDS[args.model], "push_seconds": PUSH_DURATION,
                "learn": envelope.learn_summary(args.preconditions)}
+    kept = kept_variants(out, args.model) if args.add else {}
     variants = {"manual": ({}, "manual")}
     if args.preconditions:
         learned = load_preconditions(model, args.preconditions, names)
@@ -212,10 +231,15 @@ def main() -> None:
         results[label] = {"learned": sorted(learned), "compile_s": round(compile_s, 2),
                           "bands": bench_bands(supervisor, model, args.runs, args.first_seed),
                           **tick_and_bid_us(supervisor), **physics_peer(supervisor, model)}
+        if args.add:
+            results[label]["run"] = envelope.provenance()
         r = results[label]
         print(f"   one bid {r['bid_us']} us, one tick {r['tick_us']} us; MuJoCo C alone on the "
               f"same run: real-time factor {r['mujoco_c_real_time_factor']} (supervisor / C: "
               f"{r['supervisor_over_mujoco_c']})")
+    if args.add and not args.preconditions:
+        results["learn"] = kept.get("learn")
+    results.update({k: v for k, v in kept.items() if k in VARIANTS and k not in variants})
     envelope.write(out, "supervisor", results)
     print(f"wrote {out}")
 

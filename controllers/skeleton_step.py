@@ -24,8 +24,9 @@ Pre-conditions: standing (a foot down, pelvis above `min_height`, within `max_ti
   vertical), the capture point outside the feet by at least `min_outside` and at most
   `max_start_outside`, within `max_reach` of the nearer ankle.
 Post-conditions: caught: both feet on the ground within `together` m of each other, the
-  COM inside their support by 1 cm and slower than `settled_speed`, the pelvis within
-  `settled_tilt_deg` of vertical.
+  COM inside their support by 1 cm and slower than `settled_speed`, the capture point
+  within `caught_outside` of the feet (inside what balance's expected performance holds),
+  the pelvis within `settled_tilt_deg` of vertical.
 Expected performance: the pelvis within `max_tilt_deg` + 15 deg of vertical and above
   `min_height` - 0.2 m, nothing but the feet on the ground, each swing foot down within
   `swing_time` + 0.3 s, the capture point back within `max_outside` of the feet
@@ -88,6 +89,8 @@ class SkeletonStepConfig:
     max_outside: float = 0.05  # m: capture point outside the feet `settle_time` after a
     settle_time: float = 0.2  # touchdown: the step did not catch the figure
     settled_speed: float = 0.3  # m/s
+    # m: at 0.3 m/s the capture point runs 9 cm ahead of the COM, past what balance holds
+    caught_outside: float = 0.02
     settled_tilt_deg: float = 12.0
     time_limit: float = 3.0
     lateral_gain: float = 1.0  # rad of pelvis roll per m of capture point beside the foot
@@ -215,6 +218,7 @@ class SkeletonStep(Controller):
         c = self.config
         return (both_feet_down(sensors) & (self._feet_apart(sensors) < c.together)
                 & (sensors.com_margin > 0.01)
+                & (capture_outside(self.model, sensors) < c.caught_outside)
                 & (upright_margin(sensors, c.settled_tilt_deg) > 0)
                 & (horizontal(sensors.com_vel) < c.settled_speed))
 

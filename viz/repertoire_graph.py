@@ -84,7 +84,7 @@ LAYOUT = {
     "double-stance-to-crouch": (0.90, 0.30),
     "sit-to-crouch": (0.10, 0.64), "kneel-to-crouch": (0.38, 0.64), "fall": (0.85, 0.60),
     "plunge-and-roll": (0.08, 0.92), "prone-to-kneel": (0.45, 0.92),
-    "supine-to-kneel": (0.82, 0.92),
+    "supine-to-kneel": (0.82, 0.92), "lie-flat": (0.94, 0.80), "roll-over": (0.70, 0.92),
 }
 
 

@@ -471,7 +471,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("learn", help="a learned pre-condition for every controller, sampled where the "
             "supervisor hands over",
             description="Each round harvests the states in which a supervisor hands the "
-            "figure to each controller (push-recovery and, on the planar robot, stunt runs; "
+            "figure to each controller (push-recovery runs, and stunt runs on the planar robot, "
+            "chair runs on the skeleton; "
             "round 1 on manual pre-conditions, "
             "later rounds on the previous round's learned ones alone), samples every "
             "controller from them and its nominal state, and trains the JAX SVM on all rounds' "
