@@ -3,7 +3,7 @@ to a chair, the figure is asked to sit (stand-to-sit) and later to rise (sit-to-
 then crouch-to-stand and balance take over). Writes benchmarks/results/chair_<model>.json.
 
     python benchmarks/chair.py [--model skeleton] [--runs 100] [--first-seed 9000]
-        [--preconditions DIR]
+        [--preconditions DIR [--learned-only]]
 
 A run is one `mjx-compose run --scenario chair --seed S`: the seed draws the seat's
 height and the gap between the ankles and the seat's front edge from the stunt's ranges
@@ -11,7 +11,8 @@ height and the gap between the ankles and the seat's front edge from the stunt's
 tuning looked at seeds 9000 and up. A run counts when it sat (stand-to-sit
 handed over to sit-to-crouch, which starts only on command and seated) and
 ended upright and balanced. With `--preconditions`, the same seeds run again with learned
-pre-conditions only (`--learned-only`).
+pre-conditions alone (`run ... --learned-only`); this script's `--learned-only` runs only
+that series and keeps the manual one already written.
 """
 
 from __future__ import annotations
@@ -59,6 +60,16 @@ def series(model: str, seeds: list[int], preconditions, label: str) -> dict:
             "failures": [r for r in runs if not (r["sat"] and r["ended_balanced"])]}
 
 
+def kept_manual(path: pathlib.Path, wanted: dict) -> dict:
+    """The manual series already in `path`, run on the same model, seeds and ranges."""
+    if not path.exists():
+        raise SystemExit(f"--learned-only: no manual series in {path} to keep")
+    kept = envelope.read(path)["results"]
+    if any(kept.get(k) != wanted[k] for k in ("model", "seeds", "ranges")):
+        raise SystemExit(f"--learned-only: {path} holds another model's, seeds' or ranges' runs")
+    return kept["manual"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", choices=("planar", "skeleton"), default="skeleton")
@@ -67,18 +78,27 @@ def main() -> None:
     parser.add_argument("--preconditions", help="also run learned-only with these")
     parser.add_argument("--out", type=pathlib.Path, default=None,
                         help="default: benchmarks/results/chair_<model>.json")
+    parser.add_argument("--learned-only", action="store_true",
+                        help="run only the learned-only series, keeping the manual one "
+                        "already in --out (which must be of the same seeds)")
     args = parser.parse_args()
+    if args.learned_only and not args.preconditions:
+        parser.error("--learned-only needs --preconditions")
+    path = args.out or RESULTS / f"chair_{args.model}.json"
     seeds = list(range(args.first_seed, args.first_seed + args.runs))
     start = time.perf_counter()
     out = {"model": args.model, "seeds": [seeds[0], seeds[-1]],
-           "ranges": {k: STUNT_RANGES[k] for k in ("seat_height", "chair_gap")},
-           "manual": series(args.model, seeds, None, "manual")}
+           "ranges": {k: STUNT_RANGES[k] for k in ("seat_height", "chair_gap")}}
+    out["manual"] = (kept_manual(path, out) if args.learned_only
+                     else series(args.model, seeds, None, "manual"))
     if args.preconditions:
         out["learned_only"] = series(args.model, seeds, args.preconditions, "learned-only")
+        if args.learned_only:
+            out["learned_only"]["run"] = envelope.provenance()
     out.update(preconditions=args.preconditions,
                learn=envelope.learn_summary(args.preconditions),
                wall_s=round(time.perf_counter() - start, 1))
-    path = envelope.write(args.out or RESULTS / f"chair_{args.model}.json", "chair", out)
+    path = envelope.write(path, "chair", out)
     for name in ("manual", "learned_only"):
         if name in out:
             s = out[name]

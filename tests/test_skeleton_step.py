@@ -1,6 +1,7 @@
 """protective-step on the skeleton: a push that carries the capture point out of the feet is
 caught by a step toward it and a closing step, and balance holds again."""
 
+import jax
 import mujoco
 import numpy as np
 import pytest
@@ -84,6 +85,32 @@ def test_balance_on_the_skeleton_holds_through_a_heel_strike(skeleton, planar):
     assert bool(balance.expected(spiked(skeleton), None, None))
     assert float(balance.pre(spiked(skeleton), None)) < 0.0
     assert not bool(make_controller(planar, "balance").expected(spiked(planar), None, None))
+
+
+def _drifting(sensors):
+    """`sensors` with the COM moved up to 10 cm over the feet and drifting at up to 0.29 m/s
+    (the skeleton step's settled speed is 0.3), each in 8 directions: a batch."""
+    shift, speed, angle = (a.ravel() for a in np.meshgrid(
+        np.linspace(-0.1, 0.1, 9), np.linspace(0.0, 0.29, 6),
+        np.linspace(0.0, 2 * np.pi, 8, endpoint=False)))
+    direction = np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=1)
+    batch = jax.tree_util.tree_map(lambda x: np.broadcast_to(x, (len(angle), *np.shape(x))),
+                                   sensors)
+    return batch._replace(com_pos=batch.com_pos + shift[:, None] * direction,
+                          com_vel=batch.com_vel + speed[:, None] * direction)
+
+
+def test_where_the_step_counts_a_catch_balance_can_hold_the_figure(skeleton):
+    """Standing with the COM anywhere over the feet, drifting slower than the step's settled
+    speed in any direction: wherever the step's post-conditions hold (it hands over),
+    balance's expected performance holds too, so balance does not hand the figure straight
+    back; near the feet's edge, drifting out, the step does not count it caught yet."""
+    step, balance = (make_controller(skeleton, n) for n in ("protective-step", "balance"))
+    batch = _drifting(_read(skeleton, *poses.standing_state(skeleton)))
+    caught = np.asarray(jax.jit(jax.vmap(lambda s: step.post(s, None)))(batch))
+    holds = np.asarray(jax.jit(jax.vmap(lambda s: balance.expected(s, None, None)))(batch))
+    assert caught.any() and not caught.all()
+    assert holds[caught].all()
 
 
 def test_expected_performance_fails_when_the_step_did_not_catch_the_figure(skeleton):
