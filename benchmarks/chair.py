@@ -18,6 +18,7 @@ that series and keeps the manual one already written.
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 import time
 
@@ -65,7 +66,8 @@ def kept_manual(path: pathlib.Path, wanted: dict) -> dict:
     if not path.exists():
         raise SystemExit(f"--learned-only: no manual series in {path} to keep")
     kept = envelope.read(path)["results"]
-    if any(kept.get(k) != wanted[k] for k in ("model", "seeds", "ranges")):
+    as_written = json.loads(json.dumps(wanted))  # tuples read back as lists
+    if any(kept.get(k) != as_written[k] for k in ("model", "seeds", "ranges")):
         raise SystemExit(f"--learned-only: {path} holds another model's, seeds' or ranges' runs")
     return kept["manual"]
 

@@ -378,7 +378,7 @@ def chair_lines(model: str) -> list[str]:
                          f"({s['as_planned']} straight through stand-to-sit > sit-to-crouch > "
                          f"crouch-to-stand > balance)")
     failed = r["manual"]["failures"]
-    after = sum(f["sat"] for f in failed)
+    rose = sum("crouch-to-stand" in f["chain"].split(" > ") for f in failed)
     refused = [f for f in r.get("learned_only", {}).get("failures", []) if f["refused"]]
     learn = r.get("learn")
     return [f"The {model}'s sit-and-rise (`mjx-compose run --model {model} --scenario "
@@ -387,10 +387,11 @@ def chair_lines(model: str) -> list[str]:
             f"seat's height ({lo_h:.2f}-{hi_h:.2f} m) and its front edge's gap behind the "
             f"ankles ({lo_g:.2f}-{hi_g:.2f} m), no tuning looked at: sat, rose and ended "
             f"upright and balanced " + "; ".join(parts) + "."
-            + (f" With manual ones, of the {len(failed)} that did not, {after} sat and rose, "
-               f"then lost balance and stepped or fell." if failed else "")
-            + (f" The learned ones: `{_learn_command(learn)}`, whose harvest ran chair "
-               f"seeds 0-{learn['stunt_runs'] - 1} a round under a supervisor."
+            + (f" With manual ones, of the {len(failed)} that did not, {rose} rose and then "
+               f"lost balance and stepped or fell." if failed else "")
+            + (f" The learned ones: `{_learn_command(learn)}`, whose harvest ran "
+               f"{learn['stunt_runs']} chair runs a round (seeds 0-"
+               f"{learn['rounds'] * learn['stunt_runs'] - 1})."
                if "learned_only" in r and learn else "")
             + (f" With learned ones alone, {len(refused)} runs sat but were refused the rise: "
                f"sit-to-crouch's learned pre-condition did not hold within 3 s of the command."
