@@ -149,16 +149,15 @@ def test_face_down_with_the_arms_overhead_prone_to_kneel_bends_the_elbows_first(
 
 @pytest.mark.slow
 def test_after_a_forward_fall_onto_the_hands_it_gets_up_without_rolling_over(skeleton):
-    """Seed 1070's medium push (149 N, 352 degrees: ahead and a little to the right) fells
-    it forward onto hands and knees and down onto its chest, arms reaching ahead; with
-    only the hands path prone-to-kneel rolled it onto its side twice and it was still down
-    at 20 s. Without the protective step, which now catches this push."""
+    """Seed 1081's medium push (178 N, 335 degrees: ahead and to the right) fells it
+    forward onto its front, wherever its arms land: prone-to-kneel gets it up from there,
+    without a roll-over first. Without the protective step, which would catch this push."""
     from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
 
     names = [n for n in controller_names("skeleton") if n != "protective-step"]
     supervisor = Supervisor(skeleton, [make_controller("skeleton", n) for n in names])
     supervisor.reset(*poses.standing_state(skeleton))
-    force, direction = random_push(skeleton, 1070, "medium")
+    force, direction = random_push(skeleton, 1081, "medium")
     push = pelvis_push(skeleton, force, direction)
     balanced, _ = run_until_balanced(supervisor, 15.0, 0.5, push, after=PUSH_START + PUSH_DURATION)
     chain = [link["controller"] for link in supervisor.record.chain()]
