@@ -579,7 +579,7 @@ def readme_block() -> str:
              "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
              "`python benchmarks/repertoire.py`, `python benchmarks/getup.py --model planar` "
              "and `--model skeleton`, `mjx-compose learn --model skeleton --out "
-             "runs/skeleton-learned --rounds 2 --runs 50 --stunt-runs 40 --n 1024` then "
+             "runs/skeleton-learned --rounds 3 --runs 50 --stunt-runs 40 --n 1024` then "
              "`python benchmarks/supervisor.py --model skeleton --first-seed 9000 --variants "
              "manual,learned-only --preconditions runs/skeleton-learned/preconditions` (and "
              "`--first-seed 9100 --variants learned-only --out "
