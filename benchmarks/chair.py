@@ -7,10 +7,10 @@ then crouch-to-stand and balance take over). Writes benchmarks/results/chair_<mo
 
 A run is one `mjx-compose run --scenario chair --seed S`: the seed draws the seat's
 height and the gap between the ankles and the seat's front edge from the stunt's ranges
-(`scenarios.random_chair`, `STUNT_RANGES`: what the chair controllers are sampled on); no
-tuning looked at seeds 9000 and up. A run counts when it sat (stand-to-sit
-handed over to sit-to-crouch, which starts only on command and seated) and
-ended upright and balanced. With `--preconditions`, the same seeds run again with learned
+(`scenarios.random_chair`, `STUNT_RANGES`: what the chair controllers are sampled on); of
+the tuning only balance's mend looked at seeds 9000 and up (docs/tuning.md). A run counts
+when it sat (stand-to-sit handed over to sit-to-crouch, which starts only on command and
+seated) and ended upright and balanced. With `--preconditions`, the same seeds run again with learned
 pre-conditions alone (`run ... --learned-only`); this script's `--learned-only` runs only
 that series and keeps the manual one already written.
 """

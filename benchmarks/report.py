@@ -218,6 +218,55 @@ def skeleton_repertoire_lines(readme: bool) -> list[str]:
             f"Ended balanced: {balanced}.", "", f"![the skeleton's hand-overs]({picture})", ""]
 
 
+def skeleton_summary_lines() -> list[str]:
+    """The skeleton in the README: one table and its hand-over graph (the paragraphs, chains
+    and failures are in docs/results.md)."""
+    push, unseen = _read("supervisor_skeleton"), _read("supervisor_skeleton_9100")
+    chair, getup = _read("chair_skeleton"), _read("getup_skeleton")
+    if push is None:
+        return []
+
+    def bands(variant: dict | None) -> str:
+        if not variant:
+            return "-"
+        return " / ".join(f"{_pct(b['recovered_fraction'])}%" for b in variant["bands"].values())
+
+    def seeds(env: dict, variant: str) -> str:
+        first, last = next(iter(env["results"][variant]["bands"].values()))["seeds"]
+        return f"seeds {first}-{last}"
+
+    r = push["results"]
+    rows = [f"| push recovery small / medium / large, {seeds(push, 'manual')} | "
+            f"{bands(r['manual'])} | {bands(r.get('learned-only'))} |"]
+    if unseen and "learned-only" in unseen["results"]:
+        rows.append(f"| the same, {seeds(unseen, 'learned-only')} | - | "
+                    f"{bands(unseen['results']['learned-only'])} |")
+    if chair:
+        c = chair["results"]
+        learned = c.get("learned_only")
+        rows.append(f"| `chair`: sit and rise on a random chair, {c['manual']['runs']} seeds | "
+                    f"{_pct(c['manual']['sat_and_balanced_share'])}% | "
+                    + (f"{_pct(learned['sat_and_balanced_share'])}% |" if learned else "- |"))
+    if getup:
+        got = {k: b for k, b in getup["results"].items() if k.startswith("getup-")}
+        runs = next(iter(got.values()))["runs"]
+        names = " / ".join(k.removeprefix("getup-") for k in got)
+        shares = " / ".join(f"{_pct(b['balanced_fraction'])}%" for b in got.values())
+        rows.append(f"| get-up {names}, {runs} seeds each | {shares} | - |")
+    learn = r.get("learn")
+    lines = ["The 3D skeleton, ended upright and balanced (seeds 9000-9099 were used to choose "
+             "some mends, docs/tuning.md; 9100-9199 nothing looked at); learned-only: "
+             + (f"`{_learn_command(learn)}`, then `run ... --learned-only`. " if learn else "")
+             + "Every run's chain and failure: [docs/results.md](docs/results.md).", "",
+             "| the skeleton | manual | learned-only |", "| --- | ---: | ---: |", *rows, ""]
+    graph = _read("repertoire_skeleton")
+    if graph is not None:
+        lines += [f"Its hand-overs in {graph['results']['graph']['runs']} runs (manual; "
+                  f"`python benchmarks/repertoire.py --model skeleton`):", "",
+                  f"![the skeleton's hand-overs]({graph['results']['picture']})", ""]
+    return lines
+
+
 def _walk_caption(env: dict) -> str:
     runs = env["results"]["flat"]["runs"]
     return (f"Walk (planar robot, `mjx-compose run --scenario walk`: {runs} seeds, each a "
@@ -356,7 +405,8 @@ def skeleton_push_lines() -> list[str]:
                        ((n, v["force_range_n"]) for n, v in bands.items()))
     recovered = " / ".join(f"{_pct(v['recovered_fraction'])}%" for v in bands.values())
     return [f"Pushed from a direction drawn uniformly on the circle ({b['runs']} 0.2 s pushes "
-            f"per band, seeds {b['seeds'][0]}-{b['seeds'][1]}, no tuning looked at: {ranges}; "
+            f"per band, seeds {b['seeds'][0]}-{b['seeds'][1]}, some mends chosen on them, "
+            f"docs/tuning.md: {ranges}; "
             f"`mjx-compose run --model skeleton --scenario push-recovery`), the skeleton ended "
             f"upright and balanced within {r['seconds']:g} s in {recovered} "
             f"({' / '.join(bands)})" + _ways(bands) + "." + _skeleton_learned_only(env), ""]
@@ -385,7 +435,8 @@ def chair_lines(model: str) -> list[str]:
             f"chair --seed S`: asked to sit at 0.5 s and to rise at "
             f"4.5 s, 10 s in all), each of seeds {r['seeds'][0]}-{r['seeds'][1]} drawing the "
             f"seat's height ({lo_h:.2f}-{hi_h:.2f} m) and its front edge's gap behind the "
-            f"ankles ({lo_g:.2f}-{hi_g:.2f} m), no tuning looked at: sat, rose and ended "
+            f"ankles ({lo_g:.2f}-{hi_g:.2f} m; balance's mend chosen on them, docs/tuning.md): "
+            f"sat, rose and ended "
             f"upright and balanced " + "; ".join(parts) + "."
             + (f" With manual ones, of the {len(failed)} that did not, {rose} rose and then "
                f"lost balance and stepped or fell." if failed else "")
@@ -561,8 +612,7 @@ def readme_block() -> str:
              "harvest or training looked at:",
              "", *SUPERVISOR_HEAD, *sup, "",
              *walk, *stunt, *repertoire_lines(readme=True), *getup_lines("planar"),
-             *getup_lines("skeleton"), *skeleton_push_lines(), *chair_lines("skeleton"),
-             *skeleton_repertoire_lines(readme=True),
+             *skeleton_summary_lines(),
              f"Sampler throughput (steps/s), balance on identical perturbed starts"
              f"{_sampler_work(samp_env)}. MJX "
              "simulates only the contact pairs of the geoms a controller may touch the ground "
@@ -640,6 +690,7 @@ def results_page() -> str:
                               if "run" in r else ""))
         if name == "supervisor_skeleton":
             bands = env["results"]["manual"]["bands"]
+            out += ["", *skeleton_push_lines()[:-1]]
             out += ["", "Its most frequent chains, per band:", ""]
             out += [f"- {band}: " + "; ".join(f"{count} x {chain}" for chain, count in
                                             b["top_chains"].items())
