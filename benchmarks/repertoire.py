@@ -42,8 +42,6 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "repertoire.json"
 PICTURE = ROOT / "docs" / "repertoire.png"
 SEAT_HEIGHTS, CHAIR_GAPS = (0.38, 0.40, 0.42, 0.45, 0.48), (0.1, 0.15, 0.2, 0.25, 0.3)
-
-
 SKELETON_SEEDS = 9200
 SKELETON_GETUPS = ("getup-prone", "getup-supine", "getup-random")
 

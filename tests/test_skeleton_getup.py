@@ -151,7 +151,7 @@ def test_face_down_with_the_arms_overhead_prone_to_kneel_bends_the_elbows_first(
 def test_after_a_forward_fall_onto_the_hands_it_gets_up_without_rolling_over(skeleton):
     """Seed 1081's medium push (178 N, 335 degrees: ahead and to the right) fells it
     forward onto its front, wherever its arms land: prone-to-kneel gets it up from there,
-    without a roll-over first. Without the protective step, which would catch this push."""
+    without a roll-over first. Without the protective step, so that the fall takes it."""
     from mjx_compose.app.scenarios import PUSH_DURATION, PUSH_START, pelvis_push, random_push
 
     names = [n for n in controller_names("skeleton") if n != "protective-step"]
