@@ -2,7 +2,8 @@
 facing the way the seed draws, `scenarios.lying_heading`), within 10 s; face up at rest,
 within 15 s (the skeleton rolls onto its front first); and lying where a fall left it
 (`getup-random`: pushed over in a direction the seed draws, only `default` acting), within
-15 s. The skeleton also lies face down or up rolled 1-5 degrees
+15 s; and the skeleton's `supine-rise` (lying face up in a pose the seed draws, rising
+without rolling over: supine-to-crouch in place of roll-over), within 15 s. The skeleton also lies face down or up rolled 1-5 degrees
 about its long axis (the seed draws the roll): a get-up that only works from a start that is
 exactly symmetric fails there. How often it ends upright and balanced, and how long it
 takes; the supervisor's real-time factor, and the same work's physics alone in MuJoCo C
@@ -27,7 +28,8 @@ import numpy as np
 from controllers import make_controller, poses
 from controllers.registry import automatic_names
 from mjx_compose.app.scenarios import (GETUP_RANDOM_SECONDS, GETUP_SUPINE_SECONDS,
-                                       lying_heading, run_until_balanced, start_state)
+                                       lying_heading, run_until_balanced, scenario_repertoire,
+                                       start_state)
 from mjx_compose.model import load_model
 from mjx_compose.physics import turned
 from mjx_compose.supervisor import Supervisor
@@ -37,8 +39,11 @@ RESULTS = pathlib.Path(__file__).parent / "results"
 HOLD = 0.5
 SECONDS = {"getup-prone": 10.0, "getup-supine": GETUP_SUPINE_SECONDS,
            "getup-prone-rolled": 10.0, "getup-supine-rolled": GETUP_SUPINE_SECONDS,
-           "getup-random": GETUP_RANDOM_SECONDS}
+           "getup-random": GETUP_RANDOM_SECONDS, "supine-rise": GETUP_SUPINE_SECONDS}
 SCENARIOS = tuple(SECONDS)
+# The scenarios that swap an alternate into the repertoire (`scenarios.scenario_repertoire`)
+# run on a supervisor of their own.
+OWN_REPERTOIRE = ("supine-rise",)
 ROLL_DEG = (1.0, 5.0)
 
 
@@ -63,6 +68,15 @@ def scenario_start(model, scenario: str, seed: int):
     if scenario.endswith("-rolled"):
         return rolled_lying_state(model, scenario == "getup-prone-rolled", seed)
     return start_state(model, scenario, seed)
+
+
+def _supervisor(model, scenario: str, seed: int) -> Supervisor:
+    """The scenario's automatic repertoire, reset to its start (manual pre-conditions)."""
+    _, alternates = scenario_repertoire(model.name, scenario)
+    supervisor = Supervisor(model, [make_controller(model, n)
+                                    for n in automatic_names(model.name, alternates)])
+    supervisor.reset(*start_state(model, scenario, seed))
+    return supervisor
 
 
 def bench(supervisor: Supervisor, model, scenario: str, seeds: list[int]) -> dict:
@@ -94,21 +108,31 @@ def main() -> None:
     parser.add_argument("--model", choices=("skeleton", "planar"), default="skeleton")
     parser.add_argument("--out", type=pathlib.Path, default=None,
                         help="default: benchmarks/results/getup_<model>.json")
+    parser.add_argument("--scenarios", help="comma-separated (default: all the model's)")
+    parser.add_argument("--add", action="store_true",
+                        help="keep the scenarios already in --out that this run does not "
+                        "rerun; each new one records its own command")
     args = parser.parse_args()
     if args.runs < 1 or args.first_seed < 1:
         parser.error("--runs and --first-seed must be positive (seed 0 lies along +x)")
     model = load_model(args.model)
-    supervisor = Supervisor(model, [make_controller(model, n)
-                                    for n in automatic_names(args.model)])
-    supervisor.reset(*start_state(model, "getup-random", args.first_seed))
+    wanted = args.scenarios.split(",") if args.scenarios else list(scenarios(model))
+    unknown = set(wanted) - set(scenarios(model))
+    if unknown:
+        parser.error(f"unknown scenarios for the {args.model}: {', '.join(sorted(unknown))}")
+    out = args.out or RESULTS / f"getup_{args.model}.json"
+    kept = envelope.read(out)["results"] if args.add and out.exists() else {}
+    supervisor = _supervisor(model, "getup-random", args.first_seed)
     began = time.perf_counter()
     supervisor.warm_up()
     compile_s = time.perf_counter() - began
     seeds = list(range(args.first_seed, args.first_seed + args.runs))
     results = {"model": args.model, "hold_s": HOLD,
                "compile_s": round(compile_s, 2),
-               **{scenario: bench(supervisor, model, scenario, seeds)
-                  for scenario in scenarios(model)},
+               **{scenario: bench(_supervisor(model, scenario, args.first_seed)
+                                  if scenario in OWN_REPERTOIRE else supervisor,
+                                  model, scenario, seeds)
+                  for scenario in wanted},
                # The first get-up from supine, its first 5 s (the roll, the push-up, the rise).
                "physics_peer": physics_peer(supervisor, model, 5.0,
                                             start_state(model, "getup-supine", args.first_seed))}
@@ -116,7 +140,11 @@ def main() -> None:
     print(f"MuJoCo C alone: real-time factor {peer['mujoco_c_real_time_factor']}; the "
           f"supervisor {peer['supervisor_real_time_factor']} "
           f"({peer['supervisor_over_mujoco_c']} of C)")
-    envelope.write(args.out or RESULTS / f"getup_{args.model}.json", "getup", results)
+    if args.add:
+        for scenario in wanted:
+            results[scenario]["run"] = envelope.provenance()
+        results.update({k: v for k, v in kept.items() if k in SCENARIOS and k not in wanted})
+    envelope.write(out, "getup", results)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from controllers.roll_over import RollOver
 from controllers.sit_to_crouch import SitToCrouch
 from controllers.skeleton_step import SkeletonStep
 from controllers.stand_to_sit import StandToSit
+from controllers.supine_to_crouch import SupineToCrouch
 from controllers.supine_to_kneel import SupineToKneel
 from controllers.walk import Walk
 from mjx_compose.errors import UserError, unknown_name
@@ -42,27 +43,57 @@ REGISTRY: dict[str, dict[str, type]] = {
                  "fall": Fall, "protective-step": SkeletonStep,
                  "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch},
 }
+# Controllers a model has but its repertoire leaves out unless a scenario asks for them,
+# each then in place of the one it names (the paper equips its figure per sequence: it
+# rises from its back by rolling over in Fig. 7, without rolling over in Fig. 8).
+ALTERNATES: dict[str, dict[str, tuple[type, str]]] = {
+    "planar": {},
+    "skeleton": {"supine-to-crouch": (SupineToCrouch, "roll-over")},
+}
 
 
 def controller_names(model_name: str) -> list[str]:
+    """The model's repertoire: the controllers a supervisor runs unless a scenario swaps
+    an alternate in (`repertoire`)."""
     if model_name not in MODEL_NAMES:
         raise unknown_name("model", model_name, MODEL_NAMES)
     return sorted(REGISTRY[model_name])
 
 
+def known_names(model_name: str) -> list[str]:
+    """Every controller the model has: its repertoire and its alternates."""
+    return sorted([*controller_names(model_name), *ALTERNATES[model_name]])
+
+
+def repertoire(model_name: str, alternates=()) -> list[str]:
+    """The repertoire with each of `alternates` in place of the controller it stands in for."""
+    names = set(controller_names(model_name))
+    for name in alternates:
+        if name not in ALTERNATES[model_name]:
+            raise unknown_name("alternate controller", name, ALTERNATES[model_name])
+        names = (names - {ALTERNATES[model_name][name][1]}) | {name}
+    return sorted(names)
+
+
+def _classes(model_name: str) -> dict[str, type]:
+    return {**REGISTRY[model_name],
+            **{n: cls for n, (cls, _) in ALTERNATES[model_name].items()}}
+
+
 @functools.cache
 def _make(model_name: str, name: str):
-    known = REGISTRY[model_name]
+    known = _classes(model_name)
     if name not in known:
         raise UserError(f"unknown controller {name!r} for model {model_name!r}; known: "
                         f"{', '.join(sorted(known))}")
     return known[name](load_model(model_name))
 
 
-def automatic_names(model_name: str) -> list[str]:
-    """The controllers that bid on their own (not `voluntary`: those act on command)."""
-    return [n for n in controller_names(model_name)
-            if not REGISTRY[model_name][n].voluntary]
+def automatic_names(model_name: str, alternates=()) -> list[str]:
+    """The repertoire's controllers that bid on their own (not `voluntary`: those act on
+    command)."""
+    return [n for n in repertoire(model_name, alternates)
+            if not _classes(model_name)[n].voluntary]
 
 
 def make_controller(model: str | Model, name: str):

@@ -311,7 +311,7 @@ class _HelpFormatter(argparse.HelpFormatter):
 
 
 def _names() -> dict:
-    from controllers.registry import REGISTRY
+    from controllers.registry import known_names
     from learning.kernels import KERNELS
     from mjx_compose.app.scenarios import PUSH_BANDS, SCENARIOS
     from mjx_compose.model import MODEL_NAMES
@@ -319,8 +319,8 @@ def _names() -> dict:
     return {"models": ", ".join(MODEL_NAMES), "kernels": ", ".join(KERNELS),
             "scenarios": ", ".join(SCENARIOS), "bands": ", ".join(
                 f"{b} {lo:.0f}-{hi:.0f} N" for b, (lo, hi) in PUSH_BANDS.items()),
-            "controllers": "; ".join(f"{m}: {', '.join(sorted(c))}"
-                                     for m, c in REGISTRY.items())}
+            "controllers": "; ".join(f"{m}: {', '.join(known_names(m))}"
+                                     for m in MODEL_NAMES)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -487,7 +487,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=checks.positive_int, default=ls.runs,
                    help="push-recovery runs harvested per round")
     p.add_argument("--stunt-runs", type=checks.non_negative_int, default=ls.stunt_runs,
-                   help="stunt runs harvested per round (the skeleton: chair runs; 0: none)")
+                   help="stunt runs harvested per round (the skeleton: chair runs; and as "
+                   "many supine-rise runs where supine-to-crouch is learned; 0: none)")
     p.add_argument("--first-seed", type=checks.seed, default=ls.first_seed,
                    help="round R harvests seeds first-seed + (R-1) * runs onwards (the stunt "
                    "or chair: + (R-1) * stunt-runs)")

@@ -121,10 +121,10 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
     """Judges pre-conditions on the hand-over states of `runs` scenario runs: every
     controller handed the figure, or only `controllers`."""
     from controllers import make_controller
-    from controllers.registry import controller_names
+    from controllers.registry import known_names
     from mjx_compose.app.harvest import (EVALUATION_OFFSETS, HARVESTED_SCENARIOS, harvest,
                                          require_handovers, sample_scene_models)
-    from mjx_compose.app.scenarios import load_preconditions
+    from mjx_compose.app.scenarios import load_preconditions, scenario_repertoire
 
     if chain not in CHAINS:
         raise UserError(f"unknown --chain {chain!r}; known: {', '.join(CHAINS)}")
@@ -135,13 +135,14 @@ def run(preconditions, runs: int, first_seed: int, chain: str = "manual",
                         f"{', '.join(HARVESTED_SCENARIOS)}")
     model_name = model_name or _model_of(preconditions)
     model = load_model(model_name)
-    names = controller_names(model_name)
+    names, _ = scenario_repertoire(model_name, scenario)
     judged = [n for n in names if n != "default"] if controllers is None else list(controllers)
     unknown = [n for n in judged if n not in names or n == "default"]
     if unknown:
         raise UserError(f"unknown controller {unknown[0]!r} for --controllers; known: "
                         f"{', '.join(n for n in names if n != 'default')}")
-    learned = load_preconditions(model, preconditions, names)
+    learned = load_preconditions(model, preconditions, known_names(model_name))
+    learned = {n: pre for n, pre in learned.items() if n in names}
     seeds = list(range(first_seed, first_seed + runs))
     say(f"harvesting hand-overs from {runs} {scenario} runs (seeds {seeds[0]}-{seeds[-1]}, "
         f"{chain} pre-conditions)")

@@ -43,7 +43,7 @@ from mjx_compose.starts import StartSet
 from mjx_compose.supervisor import Supervisor, SupervisorConfig
 
 BANDS = ("small", "medium", "large")
-HARVESTED_SCENARIOS = ("push-recovery", "stunt", "chair")
+HARVESTED_SCENARIOS = ("push-recovery", "stunt", "chair", "supine-rise")
 # The states the evaluation labels: the hand-over and 50/100/200 ms either side.
 EVALUATION_OFFSETS = (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2)
 # For training starts: every 10 ms within 200 ms of a hand-over.
@@ -180,9 +180,9 @@ def harvest(model_name: str, seeds: Sequence[int], preconditions: dict | None = 
         "outside_data": outside_data})
 
 
-def _capture(model_name, names, dt, offsets, holds: bool) -> HandoverCapture:
-    return HandoverCapture(names, dt, offsets, automatic_names(model_name) if holds else (),
-                           waits=holds)
+def _capture(model_name, names, dt, offsets, holds: bool, alternates=()) -> HandoverCapture:
+    return HandoverCapture(names, dt, offsets,
+                           automatic_names(model_name, alternates) if holds else (), waits=holds)
 
 
 def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
@@ -194,8 +194,9 @@ def _push_recovery_runs(model_name, seeds, preconditions, outside_data, offsets,
 
     model = load_model(model_name)
     names = controller_names(model_name)
+    learned = {n: pre for n, pre in (preconditions or {}).items() if n in names}
     supervisor = Supervisor(model, [make_controller(model_name, n) for n in names],
-                            preconditions or {}, SupervisorConfig(outside_data=outside_data))
+                            learned, SupervisorConfig(outside_data=outside_data))
     qpos0, qvel0 = start_state(model, scenario)
     supervisor.reset(qpos0, qvel0)
     supervisor.warm_up()
@@ -238,15 +239,14 @@ def _scenario_runs(model_name, seeds, preconditions, outside_data, offsets, bar,
     """Whole scenario runs (`run_scenario`), each state moved into the sample scene of its
     controller nearest the run's props."""
     from controllers import make_controller
-    from controllers.registry import controller_names
-    from mjx_compose.app.scenarios import run_scenario
+    from mjx_compose.app.scenarios import run_scenario, scenario_repertoire
     from mjx_compose.reframe import nearest_scene, reframe
 
     base = load_model(model_name)
-    names = controller_names(model_name)
+    names, alternates = scenario_repertoire(model_name, scenario)
     targets = {n: sample_scene_models(model_name, make_controller(model_name, n))
                for n in names}
-    capture = _capture(model_name, names, base.dt, offsets, holds)
+    capture = _capture(model_name, names, base.dt, offsets, holds, alternates)
     collected = {n: [] for n in capture.rows}
     dropped = dict.fromkeys(capture.rows, 0)
     balanced = 0

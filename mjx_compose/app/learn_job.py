@@ -62,7 +62,9 @@ class LearnSettings:
     controllers: tuple
     rounds: int = 4  # each harvests the holds and waits the previous one's learned ones leave
     runs: int = 100  # push-recovery runs harvested per round
-    stunt_runs: int = 40  # stunt (or chair) runs harvested per round: `voluntary_scenario`
+    # stunt (or chair) runs harvested per round (`voluntary_scenario`), and as many runs of
+    # each scenario that swaps in an alternate the learn samples (`alternate_scenarios`)
+    stunt_runs: int = 40
     first_seed: int = 0  # round R harvests seeds first_seed + (R-1)*runs ...
     n: int = 2048  # samples per controller per round
     seed: int = 0  # sampler seed of round 1 (round R: seed + R - 1)
@@ -77,10 +79,11 @@ class LearnSettings:
 
 
 def learnable(model_name: str) -> list[str]:
-    """Every controller but `default` (which takes the figure when nobody else may)."""
-    from controllers.registry import controller_names
+    """Every controller the model has (its alternates too) but `default` (which takes the
+    figure when nobody else may)."""
+    from controllers.registry import known_names
 
-    return [n for n in controller_names(model_name) if n != "default"]
+    return [n for n in known_names(model_name) if n != "default"]
 
 
 def voluntary_scenario(model_name: str) -> str | None:
@@ -90,6 +93,17 @@ def voluntary_scenario(model_name: str) -> str | None:
 
     known = set(learnable(model_name))
     return next((s for s in ("stunt", "chair") if set(SCENARIO_CONTROLLERS[s]) <= known), None)
+
+
+def alternate_scenarios(settings: LearnSettings) -> list[str]:
+    """The scenarios that swap in an alternate the learn samples (`supine-rise` for
+    supine-to-crouch): the only runs that hand the figure to it."""
+    from controllers.registry import ALTERNATES
+    from mjx_compose.app.harvest import HARVESTED_SCENARIOS
+    from mjx_compose.app.scenarios import SCENARIO_CONTROLLERS
+
+    wanted = set(ALTERNATES[settings.model]) & set(settings.controllers)
+    return [s for s in HARVESTED_SCENARIOS if wanted & set(SCENARIO_CONTROLLERS.get(s, ()))]
 
 
 def check_settings(settings: LearnSettings) -> None:
@@ -439,10 +453,10 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
                 for key in meta.get("start_sets", meta.get("controllers_with_states"))}
     learned = None
     if r > 1:
-        from controllers.registry import controller_names
+        from controllers.registry import known_names
 
         learned = load_preconditions(model, out / f"round-{r - 1}" / "preconditions",
-                                     controller_names(settings.model))
+                                     known_names(settings.model))
     every = set(learned or ()) >= set(learnable(settings.model))
     plans = [("push-recovery", settings.runs, settings.first_seed, "no")]
     voluntary = voluntary_scenario(settings.model)
@@ -450,6 +464,8 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
         # Alone only with every controller learned: the stunt asks for all of them.
         plans.append((voluntary, settings.stunt_runs, settings.first_seed, "no" if every
                       else "manual"))
+    plans += [(scenario, settings.stunt_runs, settings.first_seed, "no" if every else "manual")
+              for scenario in alternate_scenarios(settings) if settings.stunt_runs]
     began = time.perf_counter()
     parts, runs = [], {}
     for scenario, count, first, outside in plans:

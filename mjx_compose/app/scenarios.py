@@ -9,6 +9,9 @@
   getup-supine   lying face up at rest (likewise);
   getup-random   lying where a fall left it (`fallen_state`: pushed over from standing in
                  a direction the seed draws, held only by `default`'s loose pose);
+  supine-rise    lying face up at rest in a pose the seed draws (`supine_rise_state`), the
+                 skeleton equipped with supine-to-crouch in place of roll-over: it rises
+                 from its back without rolling over;
   sit-and-rise   standing and balanced in front of a chair (its seat's front edge
                  `chair_gap` m behind the ankles, `seat_height` m high); the user asks for
                  stand-to-sit at `SIT_COMMAND` s and for sit-to-crouch `SIT_SECONDS` later;
@@ -51,8 +54,8 @@ from mjx_compose.physics import turned
 from mjx_compose.scene import SEAT_HEIGHT, Box, Scene, chair, figure_clear_of, stairs
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
-SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "getup-random", "sit-and-rise",
-             "chair", "walk", "plunge", "stunt")
+SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "getup-random", "supine-rise",
+             "sit-and-rise", "chair", "walk", "plunge", "stunt")
 SITTING = ("sit-and-rise", "chair")  # the scenarios that sit down and rise
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
@@ -107,10 +110,26 @@ class Layout(NamedTuple):
 
 
 STUNT_CONTROLLERS = ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")
-# The voluntary controllers each scenario asks for.
+# The controllers each scenario needs beyond the automatic repertoire: the voluntary ones
+# it asks for, and the alternates it swaps in (`controllers.registry.ALTERNATES`).
 SCENARIO_CONTROLLERS = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch"),
                         "chair": ("stand-to-sit", "sit-to-crouch"),
+                        "supine-rise": ("supine-to-crouch",),
                         "plunge": ("plunge-and-roll",), "stunt": STUNT_CONTROLLERS}
+# supine-rise's lying poses: each joint uniform in (low, high) degrees, both sides alike,
+# and the figure rolled up to this far onto either side.
+SUPINE_RISE_RANGES = {"shoulder": (0.0, 30.0), "elbow": (0.0, 40.0), "hip": (-20.0, 0.0),
+                      "knee": (0.0, 30.0), "ankle": (20.0, 40.0)}
+SUPINE_RISE_ROLL_DEG = 5.0
+
+
+def scenario_repertoire(model_name: str, scenario: str) -> tuple[list[str], list[str]]:
+    """The controllers a scenario's supervisor runs, and the alternates it swapped in."""
+    from controllers.registry import ALTERNATES, repertoire
+
+    alternates = [n for n in SCENARIO_CONTROLLERS.get(scenario, ())
+                  if n in ALTERNATES[model_name]]
+    return repertoire(model_name, alternates), alternates
 
 
 def scenario_layout(scenario: str, seed: int = 0, seat_height=None, chair_gap=None,
@@ -181,6 +200,8 @@ def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
         qpos, qvel = swaying_state(model, seed)
     elif scenario == "getup-random":
         return fallen_state(model, seed)
+    elif scenario == "supine-rise":
+        return supine_rise_state(model, seed)
     else:
         qpos, qvel = poses.lying_state(model, face_down=scenario == "getup-prone")
         if model.planar:
@@ -195,6 +216,21 @@ def lying_heading(seed: int) -> float:
     """The way a lying skeleton faces in a get-up scenario (rad): uniform, drawn from the
     seed (seed 0: along +x)."""
     return 0.0 if seed == 0 else float(np.random.default_rng([seed, 3]).uniform(-np.pi, np.pi))
+
+
+def supine_rise_state(model: Model, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lying face up at rest: the joints drawn from `SUPINE_RISE_RANGES`, rolled up to
+    `SUPINE_RISE_ROLL_DEG` onto either side, facing a way the seed draws (`lying_heading`);
+    settled under PD servos holding the drawn pose."""
+    from controllers import poses
+
+    rng = np.random.default_rng([seed, 5])
+    angles = model.pose({j: float(rng.uniform(lo, hi))
+                         for j, (lo, hi) in SUPINE_RISE_RANGES.items()})
+    roll = 0.0 if model.planar else float(rng.uniform(-1, 1)) * SUPINE_RISE_ROLL_DEG
+    qpos = poses.placed_qpos(model, angles, -np.pi / 2, roll=np.deg2rad(roll))
+    qpos, qvel = poses.settled_state(model, qpos, angles)
+    return (qpos, qvel) if model.planar else (turned(model, qpos, lying_heading(seed)), qvel)
 
 
 def fallen_state(model: Model, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -428,7 +464,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     scenario's default length. The props' values: None for the scenario's default
     (`scenario_layout`). `capture`: a `harvest.HandoverCapture` to feed."""
     from controllers import make_controller
-    from controllers.registry import automatic_names, controller_names
+    from controllers.registry import automatic_names, known_names
 
     load_model(model_name)  # checks the name
     if scenario not in SCENARIOS:
@@ -444,20 +480,23 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     if seconds is None:
         seconds = {"walk": walk_distance_seconds(walk_distance), "plunge": PLUNGE_SECONDS,
                    "stunt": STUNT_SECONDS, "getup-random": GETUP_RANDOM_SECONDS,
-                   "getup-supine": GETUP_SUPINE_SECONDS,
+                   "getup-supine": GETUP_SUPINE_SECONDS, "supine-rise": GETUP_SUPINE_SECONDS,
                    "push-recovery": PUSH_RECOVERY_SECONDS[model_name]}.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
-    names = controller_names(model_name)
-    missing = [n for n in SCENARIO_CONTROLLERS.get(scenario, ()) if n not in names]
+    needs = SCENARIO_CONTROLLERS.get(scenario, ())
+    names, alternates = scenario_repertoire(model_name, scenario)
+    missing = [n for n in needs if n not in names]
     if missing:
         raise UserError(f"scenario {scenario!r} needs {' and '.join(missing)}; the "
                         f"{model_name} model's repertoire is {', '.join(names)}")
     learned = {} if preconditions in (None, "manual") else dict(preconditions) \
-        if isinstance(preconditions, dict) else load_preconditions(model, preconditions, names)
+        if isinstance(preconditions, dict) else load_preconditions(
+            model, preconditions, known_names(model_name))
+    learned = {n: pre for n, pre in learned.items() if n in names}
     if learned_only:
-        wanted = [n for n in automatic_names(model_name) if n != "default"] + list(
-            SCENARIO_CONTROLLERS.get(scenario, ()))
+        wanted = [n for n in automatic_names(model_name, alternates) if n != "default"] + [
+            n for n in needs if n not in alternates]
         missing = [n for n in wanted if n not in learned]
         if missing:
             raise UserError(f"--learned-only needs a learned pre-condition for every controller "
@@ -521,7 +560,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         "scene": [box._asdict() for box in scene.boxes],
         "layout": {k: v for k, v in layout._asdict().items() if v is not None},
         **({"lying_heading_deg": round(math.degrees(lying_heading(seed)), 1)}
-           if scenario in ("getup-prone", "getup-supine") and not model.planar else {}),
+           if scenario in ("getup-prone", "getup-supine", "supine-rise") and not model.planar
+           else {}),
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": round(push_start, 3) if pushed else None,
         "push_duration_s": push_duration if pushed else None,
@@ -646,8 +686,9 @@ def describe(result: dict) -> str:
                          f"{FALLEN_PELVIS_HEIGHT} m)")
     if result["model"] == "skeleton":
         lines.append("(the skeleton's repertoire so far: balance, the protective step, the "
-                     "fall, the get-up (rolling over from its back), sitting on and rising "
-                     "from a chair, and default; it does not kip yet)")
+                     "fall, the get-up (rolling over from its back, or in supine-rise without "
+                     "rolling over), sitting on and rising from a chair, and default; it does "
+                     "not kip yet)")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:
