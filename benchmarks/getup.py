@@ -10,6 +10,7 @@ takes; the supervisor's real-time factor, and the same work's physics alone in M
 (`mujoco.rollout`) as the peer. Writes benchmarks/results/getup_<model>.json.
 
     python benchmarks/getup.py [--model skeleton|planar] [--runs 100] [--first-seed 9000]
+        [--scenarios supine-rise --add] [--learned-only DIR]
 
 Seeds: the get-up's settings were chosen on the starts of docs/tuning.md; the default
 seeds 9000-9099 draw headings and falls no tuning looked at.
@@ -26,13 +27,13 @@ import envelope
 import mjx_compose  # noqa: F401  (JAX set-up before jax is imported)
 import numpy as np
 from controllers import make_controller, poses
-from controllers.registry import automatic_names
+from controllers.registry import automatic_names, known_names
 from mjx_compose.app.scenarios import (GETUP_RANDOM_SECONDS, GETUP_SUPINE_SECONDS,
-                                       lying_heading, run_until_balanced, scenario_repertoire,
-                                       start_state)
+                                       load_preconditions, lying_heading, run_until_balanced,
+                                       scenario_repertoire, start_state)
 from mjx_compose.model import load_model
 from mjx_compose.physics import turned
-from mjx_compose.supervisor import Supervisor
+from mjx_compose.supervisor import Supervisor, SupervisorConfig
 from supervisor import physics_peer
 
 RESULTS = pathlib.Path(__file__).parent / "results"
@@ -70,11 +71,20 @@ def scenario_start(model, scenario: str, seed: int):
     return start_state(model, scenario, seed)
 
 
-def _supervisor(model, scenario: str, seed: int) -> Supervisor:
-    """The scenario's automatic repertoire, reset to its start (manual pre-conditions)."""
+def _supervisor(model, scenario: str, seed: int, preconditions=None) -> Supervisor:
+    """The scenario's automatic repertoire, reset to its start: on manual pre-conditions,
+    or with a folder of learned ones on those alone (`--learned-only`)."""
     _, alternates = scenario_repertoire(model.name, scenario)
-    supervisor = Supervisor(model, [make_controller(model, n)
-                                    for n in automatic_names(model.name, alternates)])
+    names = automatic_names(model.name, alternates)
+    learned = {} if preconditions is None else load_preconditions(model, preconditions,
+                                                                  known_names(model.name))
+    learned = {n: pre for n, pre in learned.items() if n in names}
+    missing = [n for n in names if n != "default" and n not in learned]
+    if preconditions is not None and missing:
+        raise SystemExit(f"{preconditions} has no learned pre-condition for {', '.join(missing)}")
+    supervisor = Supervisor(model, [make_controller(model, n) for n in names], learned,
+                            SupervisorConfig(outside_data="manual" if preconditions is None
+                                             else "no"))
     supervisor.reset(*start_state(model, scenario, seed))
     return supervisor
 
@@ -112,7 +122,11 @@ def main() -> None:
     parser.add_argument("--add", action="store_true",
                         help="keep the scenarios already in --out that this run does not "
                         "rerun; each new one records its own command")
+    parser.add_argument("--learned-only", metavar="DIR",
+                        help="run --scenarios on these learned pre-conditions alone instead, "
+                        "into the file's `learned_only` (implies --add)")
     args = parser.parse_args()
+    args.add = args.add or args.learned_only is not None
     if args.runs < 1 or args.first_seed < 1:
         parser.error("--runs and --first-seed must be positive (seed 0 lies along +x)")
     model = load_model(args.model)
@@ -122,6 +136,16 @@ def main() -> None:
         parser.error(f"unknown scenarios for the {args.model}: {', '.join(sorted(unknown))}")
     out = args.out or RESULTS / f"getup_{args.model}.json"
     kept = envelope.read(out)["results"] if args.add and out.exists() else {}
+    if args.learned_only:
+        learned_only = dict(kept.get("learned_only", {}))
+        for scenario in wanted:
+            supervisor = _supervisor(model, scenario, args.first_seed, args.learned_only)
+            supervisor.warm_up()
+            learned_only[scenario] = {**bench(supervisor, model, scenario, list(range(
+                args.first_seed, args.first_seed + args.runs))), "run": envelope.provenance(),
+                "learn": envelope.learn_summary(args.learned_only)}
+        envelope.write(out, "getup", {**kept, "learned_only": learned_only})
+        return
     supervisor = _supervisor(model, "getup-random", args.first_seed)
     began = time.perf_counter()
     supervisor.warm_up()
@@ -143,7 +167,8 @@ def main() -> None:
     if args.add:
         for scenario in wanted:
             results[scenario]["run"] = envelope.provenance()
-        results.update({k: v for k, v in kept.items() if k in SCENARIOS and k not in wanted})
+        results.update({k: v for k, v in kept.items()
+                        if (k in SCENARIOS and k not in wanted) or k == "learned_only"})
     envelope.write(out, "getup", results)
 
 

@@ -248,11 +248,25 @@ def skeleton_summary_lines() -> list[str]:
                     f"{_pct(c['manual']['sat_and_balanced_share'])}% | "
                     + (f"{_pct(learned['sat_and_balanced_share'])}% |" if learned else "- |"))
     if getup:
-        got = {k: b for k, b in getup["results"].items() if k.startswith("getup-")}
+        g = getup["results"]
+        got = {k: b for k, b in g.items() if k.startswith("getup-")}
         runs = next(iter(got.values()))["runs"]
         names = " / ".join(k.removeprefix("getup-") for k in got)
         shares = " / ".join(f"{_pct(b['balanced_fraction'])}%" for b in got.values())
         rows.append(f"| get-up {names}, {runs} seeds each | {shares} | - |")
+        if "supine-rise" in g:
+            learned = g.get("learned_only", {}).get("supine-rise")
+            rows.append(f"| `supine-rise`: up from the back without rolling over, "
+                        f"{g['supine-rise']['runs']} seeds | "
+                        f"{_pct(g['supine-rise']['balanced_fraction'])}% | "
+                        + (f"{_pct(learned['balanced_fraction'])}% |" if learned else "- |"))
+    stunt = _read("stunt_skeleton")
+    if stunt:
+        t = stunt["results"]
+        learned = t.get("learned_only")
+        rows.append(f"| `stunt`: sit, rise, pushed over, fall, get up, {t['manual']['runs']} "
+                    f"seeds | {_pct(t['manual']['completed_share'])}% | "
+                    + (f"{_pct(learned['completed_share'])}% |" if learned else "- |"))
     learn = r.get("learn")
     lines = ["The 3D skeleton, ended upright and balanced (seeds 9000-9099 were used to choose "
              "some mends, docs/tuning.md; 9100-9199 nothing looked at); learned-only: "
@@ -375,7 +389,9 @@ def getup_lines(model: str) -> list[str]:
     for scenario, lying in (("getup-prone", "lying face down"), ("getup-supine", "lying face up"),
                             ("getup-prone-rolled", "lying face down rolled 1-5 degrees"),
                             ("getup-supine-rolled", "lying face up rolled 1-5 degrees"),
-                            ("getup-random", "lying where a fall left it")):
+                            ("getup-random", "lying where a fall left it"),
+                            ("supine-rise", "lying face up in a random pose, rising without "
+                             "rolling over (`supine-rise`)")):
         if scenario not in r:
             continue
         b = r[scenario]
@@ -389,9 +405,32 @@ def getup_lines(model: str) -> list[str]:
     scenarios = (f"`{run} getup-prone` or `getup-supine`, the seed turning the lying figure "
                  f"to face any way; `getup-random`" if model == "skeleton"
                  else f"`{run} getup-random`")
+    learned = r.get("learned_only", {}).get("supine-rise")
     return [f"{FIGURES[model]}'s get-up ({scenarios}, the seed drawing the push's direction; "
             f"seeds no tuning looked at) ended upright and balanced: "
-            + "; ".join(parts) + "." + _getup_speed(r, model), ""]
+            + "; ".join(parts) + "." + _getup_speed(r, model)
+            + (f" `supine-rise` on learned pre-conditions alone: "
+               f"{_pct(learned['balanced_fraction'])}% of {learned['runs']}"
+               + (f" (failed: {', '.join(learned['failures'])})" if learned["failures"] else "")
+               + "." if learned else ""), ""]
+
+
+def skeleton_stunt_lines() -> list[str]:
+    """The skeleton's stunt (`benchmarks/stunt.py --model skeleton`), where it was run."""
+    env = _read("stunt_skeleton")
+    if env is None:
+        return []
+    r = env["results"]
+    parts = [f"{label} {s['completed']} of {s['runs']}" for label, s in
+             (("with manual pre-conditions", r["manual"]),
+              ("with learned ones alone", r.get("learned_only"))) if s]
+    failed = "; ".join(f"{f['seed']}: {f['chain']}" for f in r["manual"]["failures"][:6])
+    return [f"The skeleton's stunt (`mjx-compose run --model skeleton --scenario stunt --seed "
+            f"S`; seeds {r['seeds'][0]}-{r['seeds'][1]}, each drawing a chair as `chair` does "
+            f"and a 500-650 N push from behind, within 45 degrees of straight ahead, once it "
+            f"has balanced 1 s after rising; completed = stand-to-sit, sit-to-crouch, balance "
+            f"and fall took it in turn and it ended upright and balanced): "
+            + "; ".join(parts) + "." + (f" Manual failures: {failed}." if failed else ""), ""]
 
 
 def skeleton_push_lines() -> list[str]:
@@ -729,6 +768,11 @@ def results_page() -> str:
         out += ["## The skeleton on a chair", "", f"`{env.get('command')}` ({_machine(env)})", "",
                 *lines, *(["Runs that did not sit, rise and end balanced:", "", *fails[:12], ""]
                           if fails else [])]
+    lines = skeleton_stunt_lines()
+    if lines:
+        env = _read("stunt_skeleton")
+        out += ["## The skeleton's stunt", "", f"`{env.get('command')}` ({_machine(env)})", "",
+                *lines]
     lines = repertoire_lines(readme=False)
     if lines:
         env = _read("repertoire")

@@ -14,8 +14,9 @@ Pre-conditions: lying face up (pelvis facing within `max_face_angle_deg` of stra
 Post-conditions: crouched on flat feet as crouch-to-stand starts (both feet down, the COM
   inside their support, pelvis between 0.3 and 0.85 m, within 60 degrees of upright,
   COM slower than 0.5 m/s): crouch-to-stand's pre-conditions.
-Expected performance: after its first `start_window` s it is not flat on its back at rest
-  again (the rise fell back), the pelvis is not rolled onto a side (less than
+Expected performance: once the squat is being taken (the last phase) it is not flat on
+  its back at rest again (the rise fell back; earlier, sitting up, the pelvis still lies
+  face up and slows for a moment), the pelvis is not rolled onto a side (less than
   `max_roll_deg`), and the crouch comes within `time_limit` s.
 Nominal state: lying face up at rest, arms by the sides (`poses.lying_state`).
 """
@@ -40,7 +41,6 @@ class SupineToCrouchConfig:
     max_height: float = 0.35  # m, pelvis
     max_speed: float = 0.3  # m/s, COM
     max_roll_deg: float = 60.0
-    start_window: float = 0.5  # s
     fell_back_height: float = 0.17  # m, pelvis (0.12 lying flat)
     time_limit: float = 4.0  # s
     # The poses (degrees, in POSE_JOINTS order) and timings; the held squat follows.
@@ -89,7 +89,7 @@ class SupineToCrouch(PoseController):
     def expected(self, sensors, state, memory):
         c = self.config
         flat_on_back = lying_margin(sensors, False, c.max_face_angle_deg, c.fell_back_height, 0.1)
-        fell_back = (memory.elapsed > c.start_window) & (flat_on_back > 0)
+        fell_back = (memory.phase == self.fsm.n - 1) & (flat_on_back > 0)
         upright_roll = jnp.abs(roll(sensors)) < np.sin(np.deg2rad(c.max_roll_deg))
         return ~fell_back & upright_roll & (memory.elapsed < c.time_limit)
 

@@ -117,6 +117,17 @@ def test_run_options_that_need_a_scenario_are_refused_without_one(tmp_path):
     assert not (tmp_path / "x.rrd").exists()
 
 
+@pytest.mark.parametrize("args, message", [
+    (("--model", "skeleton", "--scenario", "stunt", "--stair-steps", "3"), "--stair-steps"),
+    (("--model", "planar", "--scenario", "supine-rise"), "needs supine-to-crouch"),
+    (("--model", "skeleton", "--scenario", "stunt", "--push-force", "-5"), "--push-force"),
+])
+def test_the_skeletons_scenarios_refuse_what_they_cannot_run(args, message, tmp_path):
+    rrd = tmp_path / "x.rrd"
+    _refused(in_process("run", *args, "--rrd", str(rrd)), message)
+    assert not rrd.exists()
+
+
 def test_interrupting_a_run_does_not_speak_of_shards():
     from mjx_compose.app.cli import _interrupted
 

@@ -146,6 +146,14 @@ def test_learn_harvests_the_voluntary_controllers_where_each_model_can_use_them(
     assert learn_job.voluntary_scenario("skeleton") == "chair"
 
 
+def test_learn_samples_the_alternates_and_harvests_the_scenarios_that_swap_them_in():
+    assert "supine-to-crouch" in learn_job.learnable("skeleton")
+    settings = lambda *names: learn_job.LearnSettings("skeleton", names)  # noqa: E731
+    assert learn_job.alternate_scenarios(settings("supine-to-crouch")) == ["supine-rise"]
+    assert learn_job.alternate_scenarios(settings("balance", "fall")) == []
+    assert learn_job.alternate_scenarios(learn_job.LearnSettings("planar", ("balance",))) == []
+
+
 def _constant_precondition(planar, mean, scale) -> LearnedPrecondition:
     """An RBF machine whose margin is about +1 wherever its (tiny) data region reaches."""
     d = len(feature_names(planar))

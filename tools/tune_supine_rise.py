@@ -1,11 +1,13 @@
-"""Tune supine-to-crouch (the skeleton rising from its back without rolling over): its
-poses and timings, the way they were found.
+"""Tune supine-to-crouch (the skeleton rising from its back without rolling over) or the
+kip (`--controller kip`): their poses and timings, the way they were found.
 
 The starts lie face up at rest (the supine pose, flat and tilted a few degrees; lie-flat's
 star; a relaxed pose). A candidate's poses (sagittal, both sides alike), then the held
 squat, are played in MuJoCo C with the controller's PD servos and the joint-limit springs
 (`pose_player.play_phases`) until crouch-to-stand's pre-conditions (exactly the test it
-bids on) have held for `HOLD` s, or `--seconds` pass. With `--chain`, from that state the supervisor (the
+bids on) have held for `HOLD` s, or `--seconds` pass; the kip's crouch counts only after
+the figure was off the ground altogether for `AIRBORNE` s and then came down on its feet
+and hands alone (landing on the seat and rocking up is not a kip). With `--chain`, from that state the supervisor (the
 skeleton's automatic repertoire, manual pre-conditions) runs 6 s and the start counts only
 when crouch-to-stand then balance take it and it ends balanced. The score is the count,
 then a shaping term (how near the crouch came: COM over the feet, pelvis up and
@@ -13,11 +15,13 @@ upright, the pre-conditions' margin, how long they held).
 
     python tools/tune_supine_rise.py search --iterations 300 --out rise.json
     python tools/tune_supine_rise.py score --config rise.json --chain   # other starts
+    python tools/tune_supine_rise.py search --controller kip --out kip.json
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import multiprocessing
 
@@ -29,18 +33,20 @@ RANGE_DEG = {"hip": (-160, 40), "knee": (0, 160), "ankle": (-45, 45),
              "shoulder": (-80, 160), "elbow": (0, 120), "waist": (-40, 85),
              "neck": (-45, 60)}
 HOLD = 0.3  # s: crouch-to-stand's pre-conditions hold this long, the squat held
+AIRBORNE = 0.03  # s: the kip's flight, no contact with the floor
+MODULES = {"supine-to-crouch": "controllers.supine_to_crouch", "kip": "controllers.kip"}
 _WORKER: dict = {}
 
 
-def current_config() -> dict:
-    from controllers.supine_to_crouch import POSE_JOINTS, POSES, default_config
-
-    c = default_config()
-    out = {"joints": list(POSE_JOINTS)}
-    for i, name in enumerate(POSES):
+def current_config(controller: str) -> dict:
+    module = importlib.import_module(MODULES[controller])
+    c = module.default_config()
+    out = {"controller": controller, "poses": list(module.POSES),
+           "joints": list(module.POSE_JOINTS)}
+    for i, name in enumerate(module.POSES):
         out.update({name: list(getattr(c, name)), name + "_s": c.durations[i],
                     name + "_blend": c.blends[i]})
-    out["squat_blend"] = c.blends[len(POSES)]
+    out["squat_blend"] = c.blends[len(module.POSES)]
     return out
 
 
@@ -63,7 +69,7 @@ def lying_starts(rolls_deg, kinds) -> list:
     return out
 
 
-def _init(seconds: float, chain: bool) -> None:
+def _init(seconds: float, chain: bool, controller: str) -> None:
     import jax
     import jax.numpy as jnp
     import mujoco
@@ -71,7 +77,6 @@ def _init(seconds: float, chain: bool) -> None:
     import mjx_compose  # noqa: F401  (JAX set-up)
     from controllers import make_controller, poses
     from controllers.registry import automatic_names
-    from controllers.supine_to_crouch import KD, KP
     from mjx_compose import sensors as sensing
     from mjx_compose.model import load_model
 
@@ -87,31 +92,41 @@ def _init(seconds: float, chain: bool) -> None:
         from mjx_compose.supervisor import Supervisor
         supervisor = Supervisor(model, [make_controller(model, n)
                                         for n in automatic_names("skeleton")])
-    _WORKER.update(model=model, mujoco=mujoco, poses=poses, seconds=seconds,
+    module = importlib.import_module(MODULES[controller])
+    hands = [mujoco.mj_name2id(model.mj_model, mujoco.mjtObj.mjOBJ_GEOM, g)
+             for g in ("hand_l_c", "hand_r_c")]
+    _WORKER.update(hands=hands,model=model, mujoco=mujoco, poses=poses, seconds=seconds,
                    margins=jax.jit(margins), supervisor=supervisor,
-                   kp=model.per_joint(KP), kd=model.per_joint(KD))
+                   kp=model.per_joint(module.KP), kd=model.per_joint(module.KD))
 
 
 def play(config: dict, start) -> tuple[bool, float]:
     """(it counts, the shaped value) for one start."""
-    from controllers.supine_to_crouch import POSES
     from mjx_compose.app.scenarios import run_until_balanced
 
     model, mujoco, poses = _WORKER["model"], _WORKER["mujoco"], _WORKER["poses"]
     mj = model.mj_model
     joints = config["joints"]
     phases = [(model.pose(dict(zip(joints, config[n]))), config[n + "_s"], config[n + "_blend"])
-              for n in POSES]
+              for n in config["poses"]]
     phases.append((poses.held_squat_pose(model), np.inf, config["squat_blend"]))
     data = mujoco.MjData(mj)
     data.qpos[:], data.qvel[:] = start
     mujoco.mj_forward(mj, data)
-    nearest, held = [-3.0], [0]
+    kip = config["controller"] == "kip"
+    nearest, held, off_ground, flew, sat = [-3.0], [0], [0], [not kip], [False]
+    allowed = {*model.support_geoms, *_WORKER["hands"]}
 
     def on_step(step, data) -> bool:
         if step % 5:
             return False
         mujoco.mj_forward(mj, data)
+        off_ground[0] = off_ground[0] + 5 if data.ncon == 0 else 0
+        if kip and flew[0] and not sat[0]:  # after the flight only feet and hands land
+            touching = {data.contact[i].geom1 for i in range(data.ncon)} | \
+                       {data.contact[i].geom2 for i in range(data.ncon)}
+            sat[0] = bool(touching - allowed - {0})
+        flew[0] = flew[0] or off_ground[0] * model.dt >= AIRBORNE
         pre = float(_WORKER["margins"](data.sensordata.astype(np.float32)))
         feet = data.geom_xpos[model.support_geoms, :2].mean(axis=0)
         behind = np.linalg.norm(data.subtree_com[model.pelvis_body, :2] - feet)
@@ -120,20 +135,20 @@ def play(config: dict, start) -> tuple[bool, float]:
         held[0] = held[0] + 5 if pre > 0 else 0
         steady = held[0] * model.dt / HOLD
         shaped = float(np.sum(np.clip([1 - behind / 0.2, (height - 0.12) / 0.2, upright, pre],
-                                      -1, 1))) + min(steady, 1.0)
+                                      -1, 1))) + min(steady, 1.0) + flew[0] - sat[0]
         nearest[0] = max(nearest[0], shaped)
-        return step > 50 and steady >= 1.0
+        return step > 50 and steady >= 1.0 and flew[0] and not sat[0]
 
     if not play_phases(model, data, phases, _WORKER["kp"], _WORKER["kd"], _WORKER["seconds"],
                        on_step):
         return False, nearest[0]
     supervisor = _WORKER["supervisor"]
     if supervisor is None:
-        return True, 5.0
+        return True, 6.0
     supervisor.reset(data.qpos.copy(), data.qvel.copy())
     balanced, _ = run_until_balanced(supervisor, 6.0, 0.5)
     chain = [link["controller"] for link in supervisor.record.chain()]
-    return balanced and chain[:2] == ["crouch-to-stand", "balance"], 5.0 + balanced
+    return balanced and chain[:2] == ["crouch-to-stand", "balance"], 6.0 + balanced
 
 
 def _play(args):
@@ -141,10 +156,8 @@ def _play(args):
 
 
 def perturb(config: dict, rng, scale: float) -> dict:
-    from controllers.supine_to_crouch import POSES
-
     c = json.loads(json.dumps(config))
-    for name in POSES:
+    for name in c["poses"]:
         c[name] = [float(np.clip(v + rng.normal(0, 15 * scale), *RANGE_DEG[j]))
                    if rng.random() < 0.4 else v for v, j in zip(c[name], c["joints"])]
         c[name + "_s"] = float(np.clip(c[name + "_s"] * np.exp(rng.normal(0, 0.25 * scale)),
@@ -159,6 +172,7 @@ def perturb(config: dict, rng, scale: float) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("mode", choices=("search", "score"))
+    parser.add_argument("--controller", choices=tuple(MODULES), default="supine-to-crouch")
     parser.add_argument("--config", help="a search's JSON (default: the controller's)")
     parser.add_argument("--iterations", type=int, default=300)
     parser.add_argument("--seconds", type=float, default=4.0, help="to reach the crouch")
@@ -167,16 +181,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument("--out", default="rise.json")
     args = parser.parse_args()
-    config = current_config()
+    config = current_config(args.controller)
     if args.config:
         loaded = json.load(open(args.config))
-        config = loaded.get("config", loaded)
+        config = {**config, **loaded.get("config", loaded)}
     if args.mode == "score":  # other starts: tilted -8 to 8 degrees, the pose drawn in turn
         rng = np.random.default_rng(78)
         starts = lying_starts(rng.uniform(-8.0, 8.0, 24), [k % 3 for k in range(24)])
     else:
         starts = lying_starts((0.0, 3.0, -5.0, 0.0, 4.0, -2.0), (0, 0, 0, 1, 2, 2))
-    pool = multiprocessing.get_context("spawn").Pool(2, _init, (args.seconds, args.chain))
+    pool = multiprocessing.get_context("spawn").Pool(2, _init, (args.seconds, args.chain,
+                                                                args.controller))
 
     def evaluate(c):
         results = pool.map(_play, [(c, s) for s in starts])

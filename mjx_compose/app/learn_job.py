@@ -95,14 +95,20 @@ def voluntary_scenario(model_name: str) -> str | None:
     return next((s for s in ("stunt", "chair") if set(SCENARIO_CONTROLLERS[s]) <= known), None)
 
 
+def _alternates(model_name: str) -> set[str]:
+    from controllers.registry import ALTERNATES
+
+    return set(ALTERNATES[model_name])
+
+
 def alternate_scenarios(settings: LearnSettings) -> list[str]:
     """The scenarios that swap in an alternate the learn samples (`supine-rise` for
-    supine-to-crouch): the only runs that hand the figure to it."""
-    from controllers.registry import ALTERNATES
+    supine-to-crouch): the only runs that hand the figure to it. (A learn of alternates
+    alone harvests no stunt or chair runs.)"""
     from mjx_compose.app.harvest import HARVESTED_SCENARIOS
     from mjx_compose.app.scenarios import SCENARIO_CONTROLLERS
 
-    wanted = set(ALTERNATES[settings.model]) & set(settings.controllers)
+    wanted = _alternates(settings.model) & set(settings.controllers)
     return [s for s in HARVESTED_SCENARIOS if wanted & set(SCENARIO_CONTROLLERS.get(s, ()))]
 
 
@@ -460,12 +466,14 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
     every = set(learned or ()) >= set(learnable(settings.model))
     plans = [("push-recovery", settings.runs, settings.first_seed, "no")]
     voluntary = voluntary_scenario(settings.model)
-    if settings.stunt_runs and voluntary:
+    alternates = alternate_scenarios(settings)
+    only_alternates = alternates and set(settings.controllers) <= _alternates(settings.model)
+    if settings.stunt_runs and voluntary and not only_alternates:
         # Alone only with every controller learned: the stunt asks for all of them.
         plans.append((voluntary, settings.stunt_runs, settings.first_seed, "no" if every
                       else "manual"))
     plans += [(scenario, settings.stunt_runs, settings.first_seed, "no" if every else "manual")
-              for scenario in alternate_scenarios(settings) if settings.stunt_runs]
+              for scenario in alternates if settings.stunt_runs]
     began = time.perf_counter()
     parts, runs = [], {}
     for scenario, count, first, outside in plans:

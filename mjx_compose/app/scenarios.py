@@ -27,7 +27,12 @@
                  `stairs_distance` m ahead of the ankles (`stair_steps` 0: flat ground); the
                  user asks for plunge-and-roll at `PLUNGE_COMMAND` s; the automatic
                  repertoire gets the figure up from where it lands;
-  stunt          the paper's Fig. 1: on a landing with a chair behind the figure and the
+  stunt          the skeleton's (`SkeletonStuntWatch`): sit-and-rise on a chair the seed
+                 draws, then once balanced a push from behind (`SKELETON_STUNT_PUSH_N`,
+                 `SKELETON_STUNT_PUSH_DEG`) that fells it; it falls forward, away from the
+                 chair, and gets up on its own. The
+                 planar robot's, the paper's Fig. 1: on a landing with a chair behind the
+                 figure and the
                  top of the stairs ahead (the seed draws the start's sway, the seat height,
                  the chair's gap, the distance to the stairs and their steps and rise;
                  `STUNT_RANGES`), the user (`StuntWatch`) asks it to sit, to rise, to walk
@@ -116,6 +121,15 @@ SCENARIO_CONTROLLERS = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit
                         "chair": ("stand-to-sit", "sit-to-crouch"),
                         "supine-rise": ("supine-to-crouch",),
                         "plunge": ("plunge-and-roll",), "stunt": STUNT_CONTROLLERS}
+# The skeleton's stunt (it neither walks nor plunges): the chair's controllers, and the
+# chain it counts as completed (others may come between them); the push that fells it.
+SKELETON_STUNT_CONTROLLERS = ("stand-to-sit", "sit-to-crouch")
+SKELETON_STUNT_CHAIN = ("stand-to-sit", "sit-to-crouch", "balance", "fall")
+SKELETON_STUNT_PUSH_N = (500.0, 650.0)
+# From behind, within this far of straight ahead (degrees): it falls forward, away from
+# the chair (falling onto or beside it, the get-up runs into it).
+SKELETON_STUNT_PUSH_DEG = 45.0
+SKELETON_STUNT_SECONDS = 50.0
 # supine-rise's lying poses: each joint uniform in (low, high) degrees, both sides alike,
 # and the figure rolled up to this far onto either side.
 SUPINE_RISE_RANGES = {"shoulder": (0.0, 30.0), "elbow": (0.0, 40.0), "hip": (-20.0, 0.0),
@@ -123,24 +137,33 @@ SUPINE_RISE_RANGES = {"shoulder": (0.0, 30.0), "elbow": (0.0, 40.0), "hip": (-20
 SUPINE_RISE_ROLL_DEG = 5.0
 
 
+def scenario_controllers(model_name: str, scenario: str) -> tuple[str, ...]:
+    """The controllers the scenario needs beyond the automatic repertoire, for the model."""
+    if model_name == "skeleton" and scenario == "stunt":
+        return SKELETON_STUNT_CONTROLLERS
+    return SCENARIO_CONTROLLERS.get(scenario, ())
+
+
 def scenario_repertoire(model_name: str, scenario: str) -> tuple[list[str], list[str]]:
     """The controllers a scenario's supervisor runs, and the alternates it swapped in."""
     from controllers.registry import ALTERNATES, repertoire
 
-    alternates = [n for n in SCENARIO_CONTROLLERS.get(scenario, ())
+    alternates = [n for n in scenario_controllers(model_name, scenario)
                   if n in ALTERNATES[model_name]]
     return repertoire(model_name, alternates), alternates
 
 
 def scenario_layout(scenario: str, seed: int = 0, seat_height=None, chair_gap=None,
-                    stairs_distance=None, stair_steps=None, stair_rise=None) -> Layout:
+                    stairs_distance=None, stair_steps=None, stair_rise=None,
+                    model_name: str = "planar") -> Layout:
     """The props' layout: the given values; for the rest the scenario's defaults, or for
-    the chair and the stunt draw from `seed` (`STUNT_RANGES`)."""
+    the chair and the stunt draw from `seed` (`STUNT_RANGES`; the skeleton's stunt has the
+    chair alone)."""
     given = dict(seat_height=seat_height, chair_gap=chair_gap, stairs_distance=stairs_distance,
                  stair_steps=stair_steps, stair_rise=stair_rise)
     if scenario == "sit-and-rise":
         defaults = dict(seat_height=SEAT_HEIGHT, chair_gap=0.2)
-    elif scenario == "chair":
+    elif scenario == "chair" or (scenario == "stunt" and model_name == "skeleton"):
         defaults = dict(zip(("seat_height", "chair_gap"), random_chair(seed)))
     elif scenario == "plunge":
         defaults = dict(zip(("stair_steps", "stair_rise", "stairs_distance"), PLUNGE_STAIRS))
@@ -155,9 +178,9 @@ def scenario_layout(scenario: str, seed: int = 0, seat_height=None, chair_gap=No
     for name, value in given.items():
         if value is not None and name not in defaults:
             raise UserError(f"--{name.replace('_', '-')} is for the scenarios with that prop "
-                            f"(sit-and-rise, chair and stunt: chair; plunge and stunt: stairs), "
-                            f"not {scenario!r}")
-    if scenario == "stunt" and not values["stair_steps"]:
+                            f"(sit-and-rise, chair and stunt: chair; plunge and the planar "
+                            f"robot's stunt: stairs), not {scenario!r}")
+    if scenario == "stunt" and model_name == "planar" and not values["stair_steps"]:
         raise UserError("the stunt needs stairs: --stair-steps 1-12")
     return Layout(**values)
 
@@ -194,7 +217,8 @@ def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
     """The scenario's start, standing on ground `level` m high where it stands."""
     from controllers import poses
 
-    if scenario in ("push-recovery", "plunge", *SITTING):
+    if scenario in ("push-recovery", "plunge", *SITTING) or (scenario == "stunt"
+                                                              and not model.planar):
         qpos, qvel = poses.standing_state(model)
     elif scenario in ("walk", "stunt"):
         qpos, qvel = swaying_state(model, seed)
@@ -360,6 +384,64 @@ class StuntWatch:
                 else round(self.top_edge - self.stopped_at, 3)}
 
 
+class SkeletonStuntWatch:
+    """The skeleton's stunt's user, after every step: asks for stand-to-sit at
+    `SIT_COMMAND` s and for sit-to-crouch `SIT_SECONDS` later; once balance has held
+    `SETTLED` s after that, pushes the pelvis with `force` N toward `direction_deg` for
+    `PUSH_DURATION` s (`push`, the run's push, follows it)."""
+
+    SETTLED = 1.0  # s
+
+    def __init__(self, model: Model, names: Sequence[str], force: float, direction_deg: float):
+        self.model, self.names = model, list(names)
+        self.force, self.direction = force, direction_deg
+        self.asked, self.push_start, self.balanced_since = {}, None, None
+        self._push = None
+
+    def push(self, t: float) -> np.ndarray:
+        return np.zeros(3) if self._push is None else self._push(t)
+
+    def __call__(self, supervisor: Supervisor) -> None:
+        t, active = supervisor.data.time, self.names[supervisor.active]
+        for name, at in (("stand-to-sit", SIT_COMMAND),
+                         ("sit-to-crouch", SIT_COMMAND + SIT_SECONDS)):
+            if name not in self.asked and t >= at:
+                supervisor.command(UserCommand(float(t), name))
+                self.asked[name] = round(float(t), 3)
+        if active != "balance":
+            self.balanced_since = None
+        elif self.balanced_since is None:
+            self.balanced_since = t
+        if (self.push_start is None and "sit-to-crouch" in self.asked
+                and self.balanced_since is not None and t - self.balanced_since >= self.SETTLED):
+            self.push_start = float(t) + self.model.dt
+            self._push = pelvis_push(self.model, self.force, self.direction, self.push_start,
+                                     PUSH_DURATION)
+
+    def summary(self) -> dict:
+        return {"asked": self.asked, "push_force_n": round(self.force, 2),
+                "push_direction_deg": round(self.direction, 1),
+                "push_start_s": None if self.push_start is None else round(self.push_start, 3)}
+
+
+def skeleton_stunt_push(seed: int) -> tuple[float, float]:
+    """The skeleton's stunt's push for `seed`: (N, degrees)."""
+    rng = np.random.default_rng([seed, 6])
+    direction = rng.uniform(-SKELETON_STUNT_PUSH_DEG, SKELETON_STUNT_PUSH_DEG) % 360.0
+    return float(rng.uniform(*SKELETON_STUNT_PUSH_N)), float(direction)
+
+
+def skeleton_stunt_completed(record: Record, watch: SkeletonStuntWatch) -> bool:
+    """It sat, rose to balance, was pushed, fell (`SKELETON_STUNT_CHAIN` in turn, others
+    between them) and ended upright and balanced."""
+    chain, at = [link["controller"] for link in record.chain()], 0
+    for name in chain:
+        if at < len(SKELETON_STUNT_CHAIN) and name == SKELETON_STUNT_CHAIN[at]:
+            at += 1
+    pushed = watch.push_start is not None
+    return at == len(SKELETON_STUNT_CHAIN) and pushed and ended_balanced(record)
+
+
 FALLEN_PELVIS_HEIGHT = 0.6  # m: a pelvis this low has fallen (standing: 1.03, squat: 0.38)
 
 
@@ -470,7 +552,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     if scenario not in SCENARIOS:
         raise unknown_name("scenario", scenario, SCENARIOS)
     layout = scenario_layout(scenario, seed, seat_height, chair_gap, stairs_distance,
-                             stair_steps, stair_rise)
+                             stair_steps, stair_rise, model_name)
     scene = scenario_scene(layout)
     model = with_scene(model_name, scene)
     if push_band is not None and push_band not in PUSH_BANDS:
@@ -479,12 +561,13 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         raise UserError(f"--walk-distance must be a positive number, got {walk_distance}")
     if seconds is None:
         seconds = {"walk": walk_distance_seconds(walk_distance), "plunge": PLUNGE_SECONDS,
-                   "stunt": STUNT_SECONDS, "getup-random": GETUP_RANDOM_SECONDS,
+                   "stunt": STUNT_SECONDS if model.planar else SKELETON_STUNT_SECONDS,
+                   "getup-random": GETUP_RANDOM_SECONDS,
                    "getup-supine": GETUP_SUPINE_SECONDS, "supine-rise": GETUP_SUPINE_SECONDS,
                    "push-recovery": PUSH_RECOVERY_SECONDS[model_name]}.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
-    needs = SCENARIO_CONTROLLERS.get(scenario, ())
+    needs = scenario_controllers(model_name, scenario)
     names, alternates = scenario_repertoire(model_name, scenario)
     missing = [n for n in needs if n not in names]
     if missing:
@@ -508,6 +591,13 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     push, force, direction = None, 0.0, 0.0
     pushed = scenario == "push-recovery" or (scenario == "walk" and (
         push_force is not None or push_band is not None))
+    skeleton_stunt = scenario == "stunt" and not model.planar
+    if skeleton_stunt:
+        force, direction = skeleton_stunt_push(seed)
+        force = force if push_force is None else push_force
+        direction = direction if push_direction is None else push_direction
+        if not (math.isfinite(force) and force >= 0):
+            raise UserError(f"--push-force must be a non-negative number, got {force}")
     if scenario in SITTING:
         commands = [UserCommand(SIT_COMMAND, "stand-to-sit"),
                     UserCommand(SIT_COMMAND + SIT_SECONDS, "sit-to-crouch"), *commands]
@@ -541,6 +631,9 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
     watch = None
     if scenario == "walk":
         watch = WalkWatch(walk_distance, names.index("walk"), model.pelvis_body)
+    elif skeleton_stunt:
+        watch = SkeletonStuntWatch(model, names, force, direction)
+        push = watch.push
     elif scenario == "stunt":
         watch = StuntWatch(names, model.pelvis_body, layout.stairs_distance)
     supervisor.warm_up()  # compile first: time the stepping only
@@ -572,7 +665,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         "events": [e._asdict() for e in record.events],
         "ended_balanced": ended_balanced(record),
         **({scenario: watch.summary()} if watch is not None else {}),
-        **({"stunt_completed": stunt_completed(record, watch)} if scenario == "stunt" else {}),
+        **({"stunt_completed": skeleton_stunt_completed(record, watch) if skeleton_stunt
+            else stunt_completed(record, watch)} if scenario == "stunt" else {}),
         "diverged": supervisor.diverged,
         "simulated_s": round(simulated, 3), "wall_s": round(wall, 3),
         "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,
@@ -667,7 +761,17 @@ def describe(result: dict) -> str:
     for event in result["events"]:
         if event["kind"] == "refused":
             lines.append(f"  {event['time']:6.2f} s  refused: {event['text']}")
-    if "stunt" in result:
+    if "stunt" in result and result["model"] == "skeleton":
+        st, lay = result["stunt"], result["layout"]
+        pushed = (f"pushed {st['push_force_n']:.0f} N toward {st['push_direction_deg']:.0f} "
+                  f"degrees at {st['push_start_s']:.1f} s" if st["push_start_s"] is not None
+                  else "never balanced after rising: not pushed")
+        lines.append(f"stunt: seat {lay['seat_height']:.2f} m, {lay['chair_gap']:.2f} m behind; "
+                     "asked " + ", ".join(f"{k} at {v:.1f} s" for k, v in st["asked"].items())
+                     + f"; {pushed}")
+        lines.append("stunt completed (sat, rose, pushed over, fell, got up)"
+                     if result["stunt_completed"] else "stunt NOT completed")
+    elif "stunt" in result:
         st, lay = result["stunt"], result["layout"]
         lines.append(f"stunt: seat {lay['seat_height']:.2f} m, stairs {lay['stair_steps']} x "
                      f"{lay['stair_rise']:.2f} m, {lay['stairs_distance']:.2f} m ahead; asked "
