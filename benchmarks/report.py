@@ -425,12 +425,21 @@ def skeleton_stunt_lines() -> list[str]:
              (("with manual pre-conditions", r["manual"]),
               ("with learned ones alone", r.get("learned_only"))) if s]
     failed = "; ".join(f"{f['seed']}: {f['chain']}" for f in r["manual"]["failures"][:6])
+    learned = r.get("learned_only", {}).get("failures", [])
+    not_risen = sum("sit-to-crouch" not in f["chain"].split(" > ") for f in learned)
+    not_fallen = sum("sit-to-crouch" in f["chain"].split(" > ")
+                     and "fall" not in f["chain"].split(" > ") for f in learned)
+    learned_note = (f" Of the {len(learned)} learned-only runs not completed, {not_risen} never "
+                    f"rose from the chair (sit-to-crouch did not take it), {not_fallen} rose "
+                    f"but fall never took the figure, the rest fell and did not end balanced."
+                    if learned else "")
     return [f"The skeleton's stunt (`mjx-compose run --model skeleton --scenario stunt --seed "
             f"S`; seeds {r['seeds'][0]}-{r['seeds'][1]}, each drawing a chair as `chair` does "
             f"and a 500-650 N push from behind, within 45 degrees of straight ahead, once it "
             f"has balanced 1 s after rising; completed = stand-to-sit, sit-to-crouch, balance "
             f"and fall took it in turn and it ended upright and balanced): "
-            + "; ".join(parts) + "." + (f" Manual failures: {failed}." if failed else ""), ""]
+            + "; ".join(parts) + "." + (f" Manual failures: {failed}." if failed else "")
+            + learned_note, ""]
 
 
 def skeleton_push_lines() -> list[str]:
@@ -674,6 +683,12 @@ def readme_block() -> str:
              "`--first-seed 9100 --variants learned-only --out "
              "benchmarks/results/supervisor_skeleton_9100.json`), `python benchmarks/chair.py "
              "--model skeleton --preconditions runs/skeleton-learned/preconditions`, "
+             "`python benchmarks/stunt.py --model skeleton --first-seed 9000` (then "
+             "`--preconditions runs/skeleton-learned/preconditions --learned-only`), "
+             "`mjx-compose learn --model skeleton --controllers supine-to-crouch --out "
+             "runs/skeleton-supine --rounds 1 --runs 1 --n 1024` then `python "
+             "benchmarks/getup.py --model skeleton --scenarios supine-rise --learned-only DIR` "
+             "(DIR: both learns' pre-condition folders together), "
              "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
              "`python benchmarks/report.py`. Every table, the machines and the commands: "
              "[docs/results.md](docs/results.md).", "", END]

@@ -5,7 +5,9 @@ The trunk curls up while the hips and knees tuck the feet in toward the pelvis a
 arms swing forward (the curl); the trunk leans on over the thighs (the sit); the arms
 reach on and the hips close so the weight rocks forward over the feet (the rock); then
 the squat crouch-to-stand rises from (`poses.held_squat_pose`) is taken and held. The
-poses are sagittal (both sides alike) and played in the figure's heading frame. (Their
+poses are sagittal (both sides alike) and played in the figure's heading frame; the
+pelvis's roll steers the thighs and arms sideways all along (`FrontalBalance`), which
+keeps a figure that starts turning onto its side sitting square. (Their
 angles and timings were found by a (1+1) search in MuJoCo C from lying starts,
 `tools/tune_supine_rise.py`, docs/tuning.md.)
 
@@ -30,6 +32,7 @@ import numpy as np
 
 from controllers import poses
 from controllers.crouch_to_stand import CrouchToStand
+from controllers.frontal import FrontalBalance, FrontalConfig
 from controllers.fsm import PoseController, PoseFSM
 from controllers.lie_flat import roll
 from controllers.prone_to_kneel import lying_margin
@@ -49,6 +52,10 @@ class SupineToCrouchConfig:
     rock: tuple = (-160.0, 160.0, -45.0, 160.0, 0.0, 85.0, 40.0)
     durations: tuple = (0.5, 0.4, 0.6)  # s in the curl, sit and rock
     blends: tuple = (0.2, 0.2, 0.2, 0.4)  # s to blend into each, and into the squat
+    # The pelvis's roll steers the thighs and arms in every phase (controllers/frontal.py;
+    # degrees per unit sine of the roll, the other way from the kneel's: docs/tuning.md).
+    frontal: FrontalConfig = FrontalConfig(hip_spread_deg=0.0, hip_gain_deg=-80.0,
+                                           shoulder_gain_deg=-150.0)
 
 
 POSES = ("curl", "sit", "rock")
@@ -74,10 +81,15 @@ class SupineToCrouch(PoseController):
         super().__init__(model, config)
         c = self.config
         choreography = [model.pose(dict(zip(POSE_JOINTS, getattr(c, n)))) for n in POSES]
+        self.frontal = FrontalBalance(model, c.frontal, spread_phases=(),
+                                      steered_phases=range(len(POSES) + 1))
         self.fsm = PoseFSM([*choreography, poses.held_squat_pose(model)],
                            model.per_joint(KP), model.per_joint(KD),
                            [*c.durations, np.inf], blend=list(c.blends))
         self._crouched = CrouchToStand(model).pre
+
+    def adjust(self, command, sensors, state, memory):
+        return self.frontal.adjust(command, sensors, memory.phase)
 
     def pre(self, sensors, state):
         c = self.config

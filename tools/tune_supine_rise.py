@@ -1,13 +1,12 @@
-"""Tune supine-to-crouch (the skeleton rising from its back without rolling over) or the
-kip (`--controller kip`): their poses and timings, the way they were found.
+"""Tune supine-to-crouch (the skeleton rising from its back without rolling over): its
+poses and timings, the way they were found.
 
 The starts lie face up at rest (the supine pose, flat and tilted a few degrees; lie-flat's
 star; a relaxed pose). A candidate's poses (sagittal, both sides alike), then the held
 squat, are played in MuJoCo C with the controller's PD servos and the joint-limit springs
 (`pose_player.play_phases`) until crouch-to-stand's pre-conditions (exactly the test it
-bids on) have held for `HOLD` s, or `--seconds` pass; the kip's crouch counts only after
-the figure was off the ground altogether for `AIRBORNE` s and then came down on its feet
-and hands alone (landing on the seat and rocking up is not a kip). With `--chain`, from that state the supervisor (the
+bids on) have held for `HOLD` s, or `--seconds` pass (the controller's roll feedback is not
+played: the poses alone). With `--chain`, from that state the supervisor (the
 skeleton's automatic repertoire, manual pre-conditions) runs 6 s and the start counts only
 when crouch-to-stand then balance take it and it ends balanced. The score is the count,
 then a shaping term (how near the crouch came: COM over the feet, pelvis up and
@@ -15,7 +14,6 @@ upright, the pre-conditions' margin, how long they held).
 
     python tools/tune_supine_rise.py search --iterations 300 --out rise.json
     python tools/tune_supine_rise.py score --config rise.json --chain   # other starts
-    python tools/tune_supine_rise.py search --controller kip --out kip.json
 """
 
 from __future__ import annotations
@@ -33,8 +31,7 @@ RANGE_DEG = {"hip": (-160, 40), "knee": (0, 160), "ankle": (-45, 45),
              "shoulder": (-80, 160), "elbow": (0, 120), "waist": (-40, 85),
              "neck": (-45, 60)}
 HOLD = 0.3  # s: crouch-to-stand's pre-conditions hold this long, the squat held
-AIRBORNE = 0.03  # s: the kip's flight, no contact with the floor
-MODULES = {"supine-to-crouch": "controllers.supine_to_crouch", "kip": "controllers.kip"}
+MODULES = {"supine-to-crouch": "controllers.supine_to_crouch"}
 _WORKER: dict = {}
 
 
@@ -93,9 +90,7 @@ def _init(seconds: float, chain: bool, controller: str) -> None:
         supervisor = Supervisor(model, [make_controller(model, n)
                                         for n in automatic_names("skeleton")])
     module = importlib.import_module(MODULES[controller])
-    hands = [mujoco.mj_name2id(model.mj_model, mujoco.mjtObj.mjOBJ_GEOM, g)
-             for g in ("hand_l_c", "hand_r_c")]
-    _WORKER.update(hands=hands,model=model, mujoco=mujoco, poses=poses, seconds=seconds,
+    _WORKER.update(model=model, mujoco=mujoco, poses=poses, seconds=seconds,
                    margins=jax.jit(margins), supervisor=supervisor,
                    kp=model.per_joint(module.KP), kd=model.per_joint(module.KD))
 
@@ -113,20 +108,12 @@ def play(config: dict, start) -> tuple[bool, float]:
     data = mujoco.MjData(mj)
     data.qpos[:], data.qvel[:] = start
     mujoco.mj_forward(mj, data)
-    kip = config["controller"] == "kip"
-    nearest, held, off_ground, flew, sat = [-3.0], [0], [0], [not kip], [False]
-    allowed = {*model.support_geoms, *_WORKER["hands"]}
+    nearest, held = [-3.0], [0]
 
     def on_step(step, data) -> bool:
         if step % 5:
             return False
         mujoco.mj_forward(mj, data)
-        off_ground[0] = off_ground[0] + 5 if data.ncon == 0 else 0
-        if kip and flew[0] and not sat[0]:  # after the flight only feet and hands land
-            touching = {data.contact[i].geom1 for i in range(data.ncon)} | \
-                       {data.contact[i].geom2 for i in range(data.ncon)}
-            sat[0] = bool(touching - allowed - {0})
-        flew[0] = flew[0] or off_ground[0] * model.dt >= AIRBORNE
         pre = float(_WORKER["margins"](data.sensordata.astype(np.float32)))
         feet = data.geom_xpos[model.support_geoms, :2].mean(axis=0)
         behind = np.linalg.norm(data.subtree_com[model.pelvis_body, :2] - feet)
@@ -135,20 +122,20 @@ def play(config: dict, start) -> tuple[bool, float]:
         held[0] = held[0] + 5 if pre > 0 else 0
         steady = held[0] * model.dt / HOLD
         shaped = float(np.sum(np.clip([1 - behind / 0.2, (height - 0.12) / 0.2, upright, pre],
-                                      -1, 1))) + min(steady, 1.0) + flew[0] - sat[0]
+                                      -1, 1))) + min(steady, 1.0)
         nearest[0] = max(nearest[0], shaped)
-        return step > 50 and steady >= 1.0 and flew[0] and not sat[0]
+        return step > 50 and steady >= 1.0
 
     if not play_phases(model, data, phases, _WORKER["kp"], _WORKER["kd"], _WORKER["seconds"],
                        on_step):
         return False, nearest[0]
     supervisor = _WORKER["supervisor"]
     if supervisor is None:
-        return True, 6.0
+        return True, 5.0
     supervisor.reset(data.qpos.copy(), data.qvel.copy())
     balanced, _ = run_until_balanced(supervisor, 6.0, 0.5)
     chain = [link["controller"] for link in supervisor.record.chain()]
-    return balanced and chain[:2] == ["crouch-to-stand", "balance"], 6.0 + balanced
+    return balanced and chain[:2] == ["crouch-to-stand", "balance"], 5.0 + balanced
 
 
 def _play(args):
