@@ -154,6 +154,17 @@ def test_learn_samples_the_alternates_and_harvests_the_scenarios_that_swap_them_
     assert learn_job.alternate_scenarios(learn_job.LearnSettings("planar", ("balance",))) == []
 
 
+def test_a_scenario_is_harvested_learned_only_once_every_controller_it_runs_is_learned():
+    from controllers.registry import controller_names
+
+    repertoire = dict.fromkeys(n for n in controller_names("skeleton") if n != "default")
+    assert learn_job._all_learned("skeleton", "chair", repertoire)
+    assert not learn_job._all_learned("skeleton", "supine-rise", repertoire)
+    assert learn_job._all_learned("skeleton", "supine-rise",
+                                  {**repertoire, "supine-to-crouch": None})
+    assert not learn_job._all_learned("skeleton", "chair", {"balance": None})
+
+
 def _constant_precondition(planar, mean, scale) -> LearnedPrecondition:
     """An RBF machine whose margin is about +1 wherever its (tiny) data region reaches."""
     d = len(feature_names(planar))

@@ -68,6 +68,6 @@ def test_each_seed_lies_face_up_in_its_own_pose(skeleton):
 def test_lying_face_up_it_rises_without_rolling_over_and_ends_balanced(seed):
     result, _ = run_scenario("skeleton", "supine-rise", seed)
     chain = [link["controller"] for link in result["chain"]]
-    assert chain[:4] == ["default", "supine-to-crouch", "crouch-to-stand", "balance"]
+    assert chain[:3] == ["supine-to-crouch", "crouch-to-stand", "balance"]
     assert "roll-over" not in chain and "prone-to-kneel" not in chain
     assert result["ended_balanced"]

@@ -112,6 +112,17 @@ def alternate_scenarios(settings: LearnSettings) -> list[str]:
     return [s for s in HARVESTED_SCENARIOS if wanted & set(SCENARIO_CONTROLLERS.get(s, ()))]
 
 
+def _all_learned(model_name: str, scenario: str, learned: dict | None) -> bool:
+    """Whether `learned` covers every controller `scenario` bids with (not `default`)."""
+    from controllers.registry import automatic_names
+    from mjx_compose.app.scenarios import scenario_controllers, scenario_repertoire
+
+    _, alternates = scenario_repertoire(model_name, scenario)
+    needed = {*automatic_names(model_name, alternates),
+              *scenario_controllers(model_name, scenario)} - {"default"}
+    return set(learned or ()) >= needed
+
+
 def check_settings(settings: LearnSettings) -> None:
     from learning.kernels import KERNELS
 
@@ -463,17 +474,15 @@ def _harvested(settings: LearnSettings, out: pathlib.Path, r: int, progress, say
 
         learned = load_preconditions(model, out / f"round-{r - 1}" / "preconditions",
                                      known_names(settings.model))
-    every = set(learned or ()) >= set(learnable(settings.model))
     plans = [("push-recovery", settings.runs, settings.first_seed, "no")]
     voluntary = voluntary_scenario(settings.model)
     alternates = alternate_scenarios(settings)
     only_alternates = alternates and set(settings.controllers) <= _alternates(settings.model)
-    if settings.stunt_runs and voluntary and not only_alternates:
-        # Alone only with every controller learned: the stunt asks for all of them.
-        plans.append((voluntary, settings.stunt_runs, settings.first_seed, "no" if every
-                      else "manual"))
-    plans += [(scenario, settings.stunt_runs, settings.first_seed, "no" if every else "manual")
-              for scenario in alternates if settings.stunt_runs]
+    scenarios = ([voluntary] if voluntary and not only_alternates else []) + alternates
+    # Alone only with every controller the scenario runs learned.
+    plans += [(scenario, settings.stunt_runs, settings.first_seed,
+               "no" if _all_learned(settings.model, scenario, learned) else "manual")
+              for scenario in scenarios if settings.stunt_runs]
     began = time.perf_counter()
     parts, runs = [], {}
     for scenario, count, first, outside in plans:
