@@ -12,8 +12,8 @@ recovery, `--pushes` seeds from 2000 in each band; the walk scenario, `--walks` 
 6000, each with a small push; sit-and-rise on 25 chairs (seats 0.38-0.48 m high, their
 front edges 0.1-0.3 m behind the ankles); both get-up scenarios. The skeleton (20 s push
 runs, any direction): push recovery, `--pushes` seeds from 9200 in each band; the chair
-scenario, `--chairs` seeds from 9200; getup-prone, getup-supine and getup-random,
-`--getups` seeds from 9200 each.
+scenario, `--chairs` seeds from 9200; getup-prone, getup-supine, getup-random, supine-rise
+and the stunt, `--getups` seeds from 9200 each.
 """
 
 from __future__ import annotations
@@ -43,7 +43,8 @@ RESULTS = ROOT / "benchmarks" / "results" / "repertoire.json"
 PICTURE = ROOT / "docs" / "repertoire.png"
 SEAT_HEIGHTS, CHAIR_GAPS = (0.38, 0.40, 0.42, 0.45, 0.48), (0.1, 0.15, 0.2, 0.25, 0.3)
 SKELETON_SEEDS = 9200
-SKELETON_GETUPS = ("getup-prone", "getup-supine", "getup-random")
+# supine-rise swaps supine-to-crouch in for roll-over; the stunt sits, rises, is pushed over.
+SKELETON_GETUPS = ("getup-prone", "getup-supine", "getup-random", "supine-rise", "stunt")
 
 
 def push_runs(supervisor, model, graph, seeds) -> dict:
