@@ -257,7 +257,8 @@ def skeleton_summary_lines() -> list[str]:
         if "supine-rise" in g:
             learned = g.get("learned_only", {}).get("supine-rise")
             rows.append(f"| `supine-rise`: up from the back without rolling over, "
-                        f"{g['supine-rise']['runs']} seeds | "
+                        f"{g['supine-rise']['runs']} seeds (learned-only: supine-to-crouch "
+                        f"from a learn of its own) | "
                         f"{_pct(g['supine-rise']['balanced_fraction'])}% | "
                         + (f"{_pct(learned['balanced_fraction'])}% |" if learned else "- |"))
     stunt = _read("stunt_skeleton")
