@@ -241,12 +241,15 @@ def skeleton_summary_lines() -> list[str]:
     if unseen and "learned-only" in unseen["results"]:
         rows.append(f"| the same, {seeds(unseen, 'learned-only')} | - | "
                     f"{bands(unseen['results']['learned-only'])} |")
+    def shares_row(label: str, manual: dict, learned: dict | None, key: str) -> str:
+        return (f"| {label} | {_pct(manual[key])}% | "
+                + (f"{_pct(learned[key])}% |" if learned else "- |"))
+
     if chair:
         c = chair["results"]
-        learned = c.get("learned_only")
-        rows.append(f"| `chair`: sit and rise on a random chair, {c['manual']['runs']} seeds | "
-                    f"{_pct(c['manual']['sat_and_balanced_share'])}% | "
-                    + (f"{_pct(learned['sat_and_balanced_share'])}% |" if learned else "- |"))
+        rows.append(shares_row(f"`chair`: sit and rise on a random chair, "
+                               f"{c['manual']['runs']} seeds", c["manual"],
+                               c.get("learned_only"), "sat_and_balanced_share"))
     if getup:
         g = getup["results"]
         got = {k: b for k, b in g.items() if k.startswith("getup-")}
@@ -255,19 +258,17 @@ def skeleton_summary_lines() -> list[str]:
         shares = " / ".join(f"{_pct(b['balanced_fraction'])}%" for b in got.values())
         rows.append(f"| get-up {names}, {runs} seeds each | {shares} | - |")
         if "supine-rise" in g:
-            learned = g.get("learned_only", {}).get("supine-rise")
-            rows.append(f"| `supine-rise`: up from the back without rolling over, "
-                        f"{g['supine-rise']['runs']} seeds (learned-only: supine-to-crouch "
-                        f"from a learn of its own) | "
-                        f"{_pct(g['supine-rise']['balanced_fraction'])}% | "
-                        + (f"{_pct(learned['balanced_fraction'])}% |" if learned else "- |"))
+            rows.append(shares_row(
+                f"`supine-rise`: up from the back without rolling over, "
+                f"{g['supine-rise']['runs']} seeds (learned-only: supine-to-crouch from a "
+                f"learn of its own)", g["supine-rise"],
+                g.get("learned_only", {}).get("supine-rise"), "balanced_fraction"))
     stunt = _read("stunt_skeleton")
     if stunt:
         t = stunt["results"]
-        learned = t.get("learned_only")
-        rows.append(f"| `stunt`: sit, rise, pushed over, fall, get up, {t['manual']['runs']} "
-                    f"seeds | {_pct(t['manual']['completed_share'])}% | "
-                    + (f"{_pct(learned['completed_share'])}% |" if learned else "- |"))
+        rows.append(shares_row(f"`stunt`: sit, rise, pushed over, fall, get up, "
+                               f"{t['manual']['runs']} seeds", t["manual"],
+                               t.get("learned_only"), "completed_share"))
     learn = r.get("learn")
     lines = ["The 3D skeleton, ended upright and balanced (seeds 9000-9099 were used to choose "
              "some mends, docs/tuning.md; 9100-9199 nothing looked at); learned-only: "

@@ -19,7 +19,6 @@ upright, the pre-conditions' margin, how long they held).
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import multiprocessing
 
@@ -31,19 +30,18 @@ RANGE_DEG = {"hip": (-160, 40), "knee": (0, 160), "ankle": (-45, 45),
              "shoulder": (-80, 160), "elbow": (0, 120), "waist": (-40, 85),
              "neck": (-45, 60)}
 HOLD = 0.3  # s: crouch-to-stand's pre-conditions hold this long, the squat held
-MODULES = {"supine-to-crouch": "controllers.supine_to_crouch"}
 _WORKER: dict = {}
 
 
-def current_config(controller: str) -> dict:
-    module = importlib.import_module(MODULES[controller])
-    c = module.default_config()
-    out = {"controller": controller, "poses": list(module.POSES),
-           "joints": list(module.POSE_JOINTS)}
-    for i, name in enumerate(module.POSES):
+def current_config() -> dict:
+    from controllers.supine_to_crouch import POSE_JOINTS, POSES, default_config
+
+    c = default_config()
+    out = {"poses": list(POSES), "joints": list(POSE_JOINTS)}
+    for i, name in enumerate(POSES):
         out.update({name: list(getattr(c, name)), name + "_s": c.durations[i],
                     name + "_blend": c.blends[i]})
-    out["squat_blend"] = c.blends[len(module.POSES)]
+    out["squat_blend"] = c.blends[len(POSES)]
     return out
 
 
@@ -66,7 +64,7 @@ def lying_starts(rolls_deg, kinds) -> list:
     return out
 
 
-def _init(seconds: float, chain: bool, controller: str) -> None:
+def _init(seconds: float, chain: bool) -> None:
     import jax
     import jax.numpy as jnp
     import mujoco
@@ -89,10 +87,10 @@ def _init(seconds: float, chain: bool, controller: str) -> None:
         from mjx_compose.supervisor import Supervisor
         supervisor = Supervisor(model, [make_controller(model, n)
                                         for n in automatic_names("skeleton")])
-    module = importlib.import_module(MODULES[controller])
+    from controllers.supine_to_crouch import KD, KP
     _WORKER.update(model=model, mujoco=mujoco, poses=poses, seconds=seconds,
                    margins=jax.jit(margins), supervisor=supervisor,
-                   kp=model.per_joint(module.KP), kd=model.per_joint(module.KD))
+                   kp=model.per_joint(KP), kd=model.per_joint(KD))
 
 
 def play(config: dict, start) -> tuple[bool, float]:
@@ -159,7 +157,6 @@ def perturb(config: dict, rng, scale: float) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("mode", choices=("search", "score"))
-    parser.add_argument("--controller", choices=tuple(MODULES), default="supine-to-crouch")
     parser.add_argument("--config", help="a search's JSON (default: the controller's)")
     parser.add_argument("--iterations", type=int, default=300)
     parser.add_argument("--seconds", type=float, default=4.0, help="to reach the crouch")
@@ -168,7 +165,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument("--out", default="rise.json")
     args = parser.parse_args()
-    config = current_config(args.controller)
+    config = current_config()
     if args.config:
         loaded = json.load(open(args.config))
         config = {**config, **loaded.get("config", loaded)}
@@ -177,8 +174,7 @@ def main() -> None:
         starts = lying_starts(rng.uniform(-8.0, 8.0, 24), [k % 3 for k in range(24)])
     else:
         starts = lying_starts((0.0, 3.0, -5.0, 0.0, 4.0, -2.0), (0, 0, 0, 1, 2, 2))
-    pool = multiprocessing.get_context("spawn").Pool(2, _init, (args.seconds, args.chain,
-                                                                args.controller))
+    pool = multiprocessing.get_context("spawn").Pool(2, _init, (args.seconds, args.chain))
 
     def evaluate(c):
         results = pool.map(_play, [(c, s) for s in starts])
