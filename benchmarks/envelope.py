@@ -49,6 +49,10 @@ def learn_summary(preconditions) -> dict | None:
     `DIR/report.json`): its rounds, harvest runs and work, or None."""
     if preconditions is None:
         return None
+    if "," in str(preconditions):  # several folders: the first's learn, then the others'
+        first, *others = str(preconditions).split(",")
+        summary = learn_summary(first)
+        return summary and {**summary, "combined_with": [learn_summary(o) for o in others]}
     report = pathlib.Path(preconditions).parent / "report.json"
     try:
         r = json.loads(report.read_text())

@@ -269,6 +269,15 @@ def skeleton_summary_lines() -> list[str]:
         rows.append(shares_row(f"`stunt`: sit, rise, pushed over, fall, get up, "
                                f"{t['manual']['runs']} seeds", t["manual"],
                                t.get("learned_only"), "completed_share"))
+    kip = _read("kip_skeleton")
+    if kip:
+        k = kip["results"]
+        landed = ", ".join(f"{label}{_pct(v['kip_landed_share'])}%" for label, v in
+                           (("", k["manual"]), ("learned-only ", k.get("learned_only"))) if v)
+        rows.append(shares_row(f"`kip`: on command, up from the back through the air, "
+                               f"{k['manual']['runs']} seeds (the kip itself landed on its "
+                               f"feet in {landed})", k["manual"], k.get("learned_only"),
+                               "ended_balanced_share"))
     learn = r.get("learn")
     lines = ["The 3D skeleton, ended upright and balanced (seeds 9000-9099 were used to choose "
              "some mends, docs/tuning.md; 9100-9199 nothing looked at); learned-only: "
@@ -442,6 +451,26 @@ def skeleton_stunt_lines() -> list[str]:
             f"and fall took it in turn and it ended upright and balanced): "
             + "; ".join(parts) + "." + (f" Manual failures: {failed}." if failed else "")
             + learned_note, ""]
+
+
+def kip_lines() -> list[str]:
+    """The skeleton's kip (`benchmarks/kip.py`), where it was run."""
+    env = _read("kip_skeleton")
+    if env is None:
+        return []
+    r = env["results"]
+    parts = [f"{label}: the kip landed on its feet in {s['kip_landed']} of {s['runs']} and "
+             f"the run ended upright and balanced in {s['ended_balanced']}" for label, s in
+             (("manual pre-conditions", r["manual"]),
+              ("learned ones alone", r.get("learned_only"))) if s]
+    misses = [f"- {m['seed']}: {m['chain']}" + ("" if m["ended_balanced"] else
+                                                 " (did not end balanced)")
+              for m in r["manual"]["misses"]]
+    return [f"The kip (`mjx-compose run --model skeleton --scenario kip --seed S`; seeds "
+            f"{r['seeds'][0]}-{r['seeds'][1]}, each lying face up at rest in a pose it draws "
+            f"as `supine-rise` does; asked for the kip as the run starts; 15 s): "
+            + "; ".join(parts) + ". Where it did not land on its feet the automatic "
+            "repertoire took over. Manual runs the kip did not land:", "", *misses, ""]
 
 
 def skeleton_push_lines() -> list[str]:
@@ -646,7 +675,9 @@ REGENERATE = (
     "`mjx-compose learn --model skeleton --controllers supine-to-crouch --out "
     "runs/skeleton-supine --rounds 1 --runs 1 --n 1024` then `python "
     "benchmarks/getup.py --model skeleton --scenarios supine-rise --learned-only DIR` "
-    "(DIR: both learns' pre-condition folders together), "
+    "(DIR: both learns' pre-condition folders, comma-separated), `python benchmarks/kip.py` "
+    "(then `--preconditions DIR --learned-only`, DIR: the skeleton's learn and a learn "
+    "of `--controllers kip`), "
     "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
     "`python benchmarks/report.py`."
 )
@@ -794,6 +825,11 @@ def results_page() -> str:
     if lines:
         env = _read("stunt_skeleton")
         out += ["## The skeleton's stunt", "", f"`{env.get('command')}` ({_machine(env)})", "",
+                *lines]
+    lines = kip_lines()
+    if lines:
+        env = _read("kip_skeleton")
+        out += ["## The skeleton's kip", "", f"`{env.get('command')}` ({_machine(env)})", "",
                 *lines]
     lines = repertoire_lines(readme=False)
     if lines:

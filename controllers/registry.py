@@ -9,6 +9,7 @@ from controllers.crouch_to_stand import CrouchToStand
 from controllers.default import DefaultController
 from controllers.double_stance_to_crouch import DoubleStanceToCrouch
 from controllers.fall import Fall
+from controllers.kip import Kip
 from controllers.kneel_to_crouch import KneelToCrouch
 from controllers.lie_flat import LieFlat
 from controllers.plunge_and_roll import PlungeAndRoll
@@ -44,11 +45,12 @@ REGISTRY: dict[str, dict[str, type]] = {
                  "stand-to-sit": StandToSit, "sit-to-crouch": SitToCrouch},
 }
 # Controllers a model has but its repertoire leaves out unless a scenario asks for them,
-# each then in place of the one it names (the paper equips its figure per sequence: it
-# rises from its back by rolling over in Fig. 7, without rolling over in Fig. 8).
-ALTERNATES: dict[str, dict[str, tuple[type, str]]] = {
+# each then in place of the one it names, or beside the rest where it names none (the
+# paper equips its figure per sequence: it rises from its back by rolling over in Fig. 7,
+# without rolling over in Fig. 8, by the kip in Fig. 9).
+ALTERNATES: dict[str, dict[str, tuple[type, str | None]]] = {
     "planar": {},
-    "skeleton": {"supine-to-crouch": (SupineToCrouch, "roll-over")},
+    "skeleton": {"supine-to-crouch": (SupineToCrouch, "roll-over"), "kip": (Kip, None)},
 }
 
 
@@ -66,7 +68,8 @@ def known_names(model_name: str) -> list[str]:
 
 
 def repertoire(model_name: str, alternates=()) -> list[str]:
-    """The repertoire with each of `alternates` in place of the controller it stands in for."""
+    """The repertoire with each of `alternates` in place of the controller it stands in for
+    (or added, where it stands in for none)."""
     names = set(controller_names(model_name))
     for name in alternates:
         if name not in ALTERNATES[model_name]:

@@ -238,15 +238,6 @@ def test_the_bar_says_what_it_waits_for_while_a_chunk_runs():
         _wait(pool.submit(time.sleep, 3), None, "sampling", 1, "chunk 0")
 
 
-def test_the_skeleton_run_says_what_its_repertoire_cannot_do_yet():
-    out = mjx_compose("run", "--model", "skeleton", "--scenario", "push-recovery",
-                      "--push-force", "0", "--seconds", "0.2")
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert "the protective step" in out.stdout
-    assert "sitting on and rising from a chair" in out.stdout
-    assert "it does not kip yet" in out.stdout
-
-
 def test_a_long_run_keeps_a_bounded_record_and_streams_every_step_to_the_recording(tmp_path):
     """A 6 s run holding at most 2 x 1 s of its record: the chain is the unwindowed run's,
     and the recording holds every step's margins, streamed as the run went."""

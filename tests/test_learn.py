@@ -150,6 +150,7 @@ def test_learn_samples_the_alternates_and_harvests_the_scenarios_that_swap_them_
     assert "supine-to-crouch" in learn_job.learnable("skeleton")
     settings = lambda *names: learn_job.LearnSettings("skeleton", names)  # noqa: E731
     assert learn_job.alternate_scenarios(settings("supine-to-crouch")) == ["supine-rise"]
+    assert learn_job.alternate_scenarios(settings("kip")) == ["kip"]
     assert learn_job.alternate_scenarios(settings("balance", "fall")) == []
     assert learn_job.alternate_scenarios(learn_job.LearnSettings("planar", ("balance",))) == []
 

@@ -65,3 +65,36 @@ def test_preconditions_learned_for_another_model_are_refused(tmp_path):
     assert out.returncode == 2
     assert "for model 'skeleton', not 'planar'" in out.stderr
     assert sorted(p.name for p in (tmp_path / "pre" / "balance").iterdir()) == before
+
+
+def _saved(folder, controller, bias):
+    from learning.kernels import KernelParams
+    from learning.precondition import LearnedPrecondition
+    from mjx_compose.model import load_model
+    from mjx_compose.sampler import feature_names
+
+    planar = load_model("planar")
+    names = feature_names(planar)
+    d = len(names)
+    LearnedPrecondition("planar", planar.xml_sha256, controller, names,
+                        KernelParams("rbf", 0.1, 3, 0.0), np.zeros((2, d), np.float32),
+                        np.ones(2, np.float32), bias, 0.0, np.zeros(d, np.float32),
+                        np.ones(d, np.float32), {}).save(folder / controller)
+
+
+def test_two_learns_combine_and_the_last_wins_where_both_learned_a_controller(tmp_path):
+    """`--preconditions A,B`: a repertoire's learn and a learn of one controller added."""
+    from mjx_compose.app.scenarios import load_preconditions
+    from mjx_compose.model import load_model
+
+    _saved(tmp_path / "a", "balance", 1.0)
+    _saved(tmp_path / "a", "fall", 1.0)
+    _saved(tmp_path / "b", "balance", 2.0)
+    names = ["balance", "fall", "crouch-to-stand"]
+    planar = load_model("planar")
+    learned = load_preconditions(planar, f"{tmp_path / 'a'},{tmp_path / 'b'}", names)
+    assert sorted(learned) == ["balance", "fall"]
+    assert learned["balance"].intercept == 2.0 and learned["fall"].intercept == 1.0
+    out = mjx_compose("run", "--scenario", "push-recovery", "--preconditions",
+                      f"{tmp_path / 'a'},{tmp_path / 'missing'}")
+    assert out.returncode == 2 and "missing: not a folder" in out.stderr

@@ -245,7 +245,8 @@ def cmd_evaluate(args) -> int:
 
     if args.json_out is not None:
         checks.output_file(args.json_out, "--json-out")
-    checks.input_folder(args.preconditions, "--preconditions")
+    for folder in args.preconditions.split(","):
+        checks.input_folder(folder, "--preconditions")
     quiet = lambda *_: None  # noqa: E731
     result = evaluate_job.run(args.preconditions, args.runs, args.first_seed, args.chain,
                               args.mujoco_check, progress=not args.json,
@@ -375,7 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "the seed draws it)")
     p.add_argument("--preconditions", default="manual",
                    help="'manual', or a folder of learned pre-conditions (one per sub-folder, "
-                   "as `mjx-compose train` writes them)")
+                   "as `mjx-compose train` writes them); several, comma-separated, combine "
+                   "(the last one's wins for a controller in more than one)")
     p.add_argument("--learned-only", action="store_true",
                    help="with --preconditions: every controller but default bids on its "
                    "learned margin alone; outside its training data it is not eligible (no "
@@ -472,7 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
             "supervisor hands over",
             description="Each round harvests the states in which a supervisor hands the "
             "figure to each controller (push-recovery runs, and stunt runs on the planar robot, "
-            "chair runs on the skeleton; "
+            "chair runs on the skeleton; and the runs of each scenario that asks for an "
+            "alternate it learns: supine-rise, kip; "
             "round 1 on manual pre-conditions, "
             "later rounds on the previous round's learned ones alone), samples every "
             "controller from them and its nominal state, and trains the JAX SVM on all rounds' "
@@ -488,7 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="push-recovery runs harvested per round")
     p.add_argument("--stunt-runs", type=checks.non_negative_int, default=ls.stunt_runs,
                    help="stunt runs harvested per round (the skeleton: chair runs; and as "
-                   "many supine-rise runs where supine-to-crouch is learned; 0: none)")
+                   "many runs of each scenario that asks for an alternate learned: "
+                   "supine-rise for supine-to-crouch, kip for the kip; 0: none)")
     p.add_argument("--first-seed", type=checks.seed, default=ls.first_seed,
                    help="round R harvests seeds first-seed + (R-1) * runs onwards (the stunt "
                    "or chair: + (R-1) * stunt-runs)")
@@ -516,7 +520,8 @@ def build_parser() -> argparse.ArgumentParser:
             "learned precision and recall there. Keep these seeds apart from those `learn` "
             "harvested.")
     p.add_argument("--preconditions", required=True,
-                   help="folder of learned pre-conditions (OUT/preconditions of `learn`)")
+                   help="folder of learned pre-conditions (OUT/preconditions of `learn`); "
+                   "several, comma-separated, combine")
     p.add_argument("--runs", type=checks.positive_int, default=300, help="scenario runs")
     p.add_argument("--first-seed", type=checks.seed, default=5000, help="first run's seed")
     p.add_argument("--scenario", default="push-recovery",

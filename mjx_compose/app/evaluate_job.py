@@ -218,7 +218,7 @@ def _model_of(folder) -> str:
     import json
     import pathlib
 
-    folder = pathlib.Path(folder)
+    folder = pathlib.Path(str(folder).split(",")[0])
     if not folder.is_dir():
         raise UserError(f"--preconditions {folder}: not a folder")
     for path in [folder / "precondition.json", *sorted(folder.glob("*/precondition.json"))]:

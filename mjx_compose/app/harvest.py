@@ -43,7 +43,7 @@ from mjx_compose.starts import StartSet
 from mjx_compose.supervisor import Supervisor, SupervisorConfig
 
 BANDS = ("small", "medium", "large")
-HARVESTED_SCENARIOS = ("push-recovery", "stunt", "chair", "supine-rise")
+HARVESTED_SCENARIOS = ("push-recovery", "stunt", "chair", "supine-rise", "kip")
 # The states the evaluation labels: the hand-over and 50/100/200 ms either side.
 EVALUATION_OFFSETS = (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2)
 # For training starts: every 10 ms within 200 ms of a hand-over.

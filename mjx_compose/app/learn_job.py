@@ -103,13 +103,14 @@ def _alternates(model_name: str) -> set[str]:
 
 def alternate_scenarios(settings: LearnSettings) -> list[str]:
     """The scenarios that swap in an alternate the learn samples (`supine-rise` for
-    supine-to-crouch): the only runs that hand the figure to it. (A learn of alternates
-    alone harvests no stunt or chair runs.)"""
+    supine-to-crouch, `kip` for the kip): the only runs that hand the figure to it. (A
+    learn of alternates alone harvests no stunt or chair runs.)"""
     from mjx_compose.app.harvest import HARVESTED_SCENARIOS
-    from mjx_compose.app.scenarios import SCENARIO_CONTROLLERS
+    from mjx_compose.app.scenarios import scenario_controllers
 
     wanted = _alternates(settings.model) & set(settings.controllers)
-    return [s for s in HARVESTED_SCENARIOS if wanted & set(SCENARIO_CONTROLLERS.get(s, ()))]
+    return [s for s in HARVESTED_SCENARIOS
+            if wanted & set(scenario_controllers(settings.model, s))]
 
 
 def _all_learned(model_name: str, scenario: str, learned: dict | None) -> bool:

@@ -12,6 +12,10 @@
   supine-rise    lying face up at rest in a pose the seed draws (`supine_rise_state`), the
                  skeleton equipped with supine-to-crouch in place of roll-over: it rises
                  from its back without rolling over;
+  kip            lying as in supine-rise, the skeleton equipped with the kip as well; the
+                 user asks for the kip at `KIP_COMMAND` s: it kicks up into the air and
+                 lands on its feet; crouch-to-stand and balance take it from there (where
+                 the kip fails, the automatic repertoire gets it up);
   sit-and-rise   standing and balanced in front of a chair (its seat's front edge
                  `chair_gap` m behind the ankles, `seat_height` m high); the user asks for
                  stand-to-sit at `SIT_COMMAND` s and for sit-to-crouch `SIT_SECONDS` later;
@@ -60,7 +64,7 @@ from mjx_compose.scene import SEAT_HEIGHT, Box, Scene, chair, figure_clear_of, s
 from mjx_compose.supervisor import Record, Supervisor, SupervisorConfig, UserCommand
 
 SCENARIOS = ("push-recovery", "getup-prone", "getup-supine", "getup-random", "supine-rise",
-             "sit-and-rise", "chair", "walk", "plunge", "stunt")
+             "kip", "sit-and-rise", "chair", "walk", "plunge", "stunt")
 SITTING = ("sit-and-rise", "chair")  # the scenarios that sit down and rise
 PUSH_BANDS = {"small": (40.0, 120.0), "medium": (120.0, 250.0), "large": (250.0, 450.0)}
 PUSH_START, PUSH_DURATION = 0.5, 0.2
@@ -69,6 +73,7 @@ WALK_COMMAND = 0.5  # s
 WALK_DISTANCE = 10.0  # m
 WALK_PUSH_WINDOW = (2.5, 6.0)  # s: when a push during the walk may come
 PLUNGE_COMMAND = 0.5  # s
+KIP_COMMAND = 0.0  # s: as the run starts, before roll-over has moved the figure
 PLUNGE_STAIRS = (4, 0.15, 0.26)  # steps, rise m, top edge ahead of the ankles m
 # The stunt's random variations: (low, high) of each, uniform (steps: whole numbers).
 STUNT_RANGES = {"seat_height": (0.40, 0.43), "chair_gap": (0.15, 0.25),
@@ -119,7 +124,7 @@ STUNT_CONTROLLERS = ("stand-to-sit", "sit-to-crouch", "walk", "plunge-and-roll")
 # it asks for, and the alternates it swaps in (`controllers.registry.ALTERNATES`).
 SCENARIO_CONTROLLERS = {"walk": ("walk",), "sit-and-rise": ("stand-to-sit", "sit-to-crouch"),
                         "chair": ("stand-to-sit", "sit-to-crouch"),
-                        "supine-rise": ("supine-to-crouch",),
+                        "supine-rise": ("supine-to-crouch",), "kip": ("kip",),
                         "plunge": ("plunge-and-roll",), "stunt": STUNT_CONTROLLERS}
 # The skeleton's stunt (it neither walks nor plunges): the chair's controllers, and the
 # chain it counts as completed (others may come between them); the push that fells it.
@@ -224,7 +229,7 @@ def start_state(model: Model, scenario: str, seed: int = 0, level: float = 0.0
         qpos, qvel = swaying_state(model, seed)
     elif scenario == "getup-random":
         return fallen_state(model, seed)
-    elif scenario == "supine-rise":
+    elif scenario in ("supine-rise", "kip"):
         return supine_rise_state(model, seed)
     else:
         qpos, qvel = poses.lying_state(model, face_down=scenario == "getup-prone")
@@ -442,14 +447,29 @@ def skeleton_stunt_completed(record: Record, watch: SkeletonStuntWatch) -> bool:
     return at == len(SKELETON_STUNT_CHAIN) and pushed and ended_balanced(record)
 
 
+def kip_landed(record: Record) -> bool:
+    """The kip succeeded: it handed the figure straight to crouch-to-stand (landed on its
+    feet in the squat)."""
+    chain = [link["controller"] for link in record.chain()]
+    return any(a == "kip" and b == "crouch-to-stand" for a, b in zip(chain, chain[1:]))
+
+
 FALLEN_PELVIS_HEIGHT = 0.6  # m: a pelvis this low has fallen (standing: 1.03, squat: 0.38)
 
 
 def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
     """Learned pre-conditions from `folder`: one saved pre-condition per sub-folder (or the
     folder itself), matched to controllers by the controller name they were trained for.
-    The same files give the same objects (cached), so the runs of one process share their
-    compiled programs instead of compiling the learned bid once per run."""
+    `folder` may name several, comma-separated: a controller learned in more than one
+    takes the last one's (two learns combined: one of the repertoire, one of a controller
+    added later). The same files give the same objects (cached), so the runs of one
+    process share their compiled programs instead of compiling the learned bid once per
+    run."""
+    if not isinstance(folder, pathlib.Path) and "," in str(folder):
+        learned = {}
+        for part in str(folder).split(","):
+            learned.update(load_preconditions(model, part, names))
+        return learned
     folder = pathlib.Path(folder)
     if not folder.is_dir():
         raise UserError(f"--preconditions {folder}: not a folder (or use 'manual')")
@@ -564,6 +584,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
                    "stunt": STUNT_SECONDS if model.planar else SKELETON_STUNT_SECONDS,
                    "getup-random": GETUP_RANDOM_SECONDS,
                    "getup-supine": GETUP_SUPINE_SECONDS, "supine-rise": GETUP_SUPINE_SECONDS,
+                   "kip": GETUP_SUPINE_SECONDS,
                    "push-recovery": PUSH_RECOVERY_SECONDS[model_name]}.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
@@ -603,6 +624,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
                     UserCommand(SIT_COMMAND + SIT_SECONDS, "sit-to-crouch"), *commands]
     if scenario == "plunge":
         commands = [UserCommand(PLUNGE_COMMAND, "plunge-and-roll"), *commands]
+    if scenario == "kip":
+        commands = [UserCommand(KIP_COMMAND, "kip"), *commands]
     if scenario == "walk":
         commands = [UserCommand(WALK_COMMAND, "walk"), *commands]
         if push_start is None:
@@ -653,7 +676,8 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         "scene": [box._asdict() for box in scene.boxes],
         "layout": {k: v for k, v in layout._asdict().items() if v is not None},
         **({"lying_heading_deg": round(math.degrees(lying_heading(seed)), 1)}
-           if scenario in ("getup-prone", "getup-supine", "supine-rise") and not model.planar
+           if scenario in ("getup-prone", "getup-supine", "supine-rise", "kip")
+           and not model.planar
            else {}),
         "push_force_n": round(force, 2), "push_direction_deg": round(direction, 1),
         "push_start_s": round(push_start, 3) if pushed else None,
@@ -667,6 +691,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
         **({scenario: watch.summary()} if watch is not None else {}),
         **({"stunt_completed": skeleton_stunt_completed(record, watch) if skeleton_stunt
             else stunt_completed(record, watch)} if scenario == "stunt" else {}),
+        **({"kip_landed": kip_landed(record)} if scenario == "kip" else {}),
         "diverged": supervisor.diverged,
         "simulated_s": round(simulated, 3), "wall_s": round(wall, 3),
         "real_time_factor": round(simulated / wall, 2) if wall > 0 else None,
@@ -788,11 +813,9 @@ def describe(result: dict) -> str:
         if w["fell"]:
             lines.append("fell on the way (the pelvis came below "
                          f"{FALLEN_PELVIS_HEIGHT} m)")
-    if result["model"] == "skeleton":
-        lines.append("(the skeleton's repertoire so far: balance, the protective step, the "
-                     "fall, the get-up (rolling over from its back, or in supine-rise without "
-                     "rolling over), sitting on and rising from a chair, and default; it does "
-                     "not kip yet)")
+    if "kip_landed" in result:
+        lines.append("kip: landed on its feet in the squat" if result["kip_landed"]
+                     else "kip did NOT land on its feet")
     verdict = "ended upright and balanced" if result["ended_balanced"] else \
         "did NOT end balanced"
     if result["diverged"]:
