@@ -7,7 +7,7 @@ it up. Writes benchmarks/results/kip_skeleton.json.
     python benchmarks/kip.py [--runs 100] [--first-seed 9000]
         [--preconditions DIR [--learned-only]]
 
-A run is one `mjx-compose run --model skeleton --scenario kip --seed S` (15 s). Two rates:
+A run is one `mjx-compose run --model skeleton --scenario kip --seed S` (20 s). Two rates:
 how often the kip itself landed on its feet (it handed the figure straight to
 crouch-to-stand), and how often the run ended upright and balanced. The kip was tuned on
 other lying starts and on the scenario's seeds 300-311 (docs/tuning.md); seeds 9000 and up

@@ -258,11 +258,15 @@ def skeleton_summary_lines() -> list[str]:
         shares = " / ".join(f"{_pct(b['balanced_fraction'])}%" for b in got.values())
         rows.append(f"| get-up {names}, {runs} seeds each | {shares} | - |")
         if "supine-rise" in g:
+            learned = g.get("learned_only", {}).get("supine-rise")
+            learn = (learned or {}).get("learn") or {}
+            which = (f" (learned-only: a {learn['rounds']}-round learn of all "
+                     f"{len(learn['controllers'])}, supine-to-crouch among them)"
+                     if learn.get("rounds") else "")
             rows.append(shares_row(
                 f"`supine-rise`: up from the back without rolling over, "
-                f"{g['supine-rise']['runs']} seeds (learned-only: supine-to-crouch from a "
-                f"learn of its own)", g["supine-rise"],
-                g.get("learned_only", {}).get("supine-rise"), "balanced_fraction"))
+                f"{g['supine-rise']['runs']} seeds{which}", g["supine-rise"], learned,
+                "balanced_fraction"))
     stunt = _read("stunt_skeleton")
     if stunt:
         t = stunt["results"]
@@ -468,9 +472,10 @@ def kip_lines() -> list[str]:
               for m in r["manual"]["misses"]]
     return [f"The kip (`mjx-compose run --model skeleton --scenario kip --seed S`; seeds "
             f"{r['seeds'][0]}-{r['seeds'][1]}, each lying face up at rest in a pose it draws "
-            f"as `supine-rise` does; asked for the kip as the run starts; 15 s): "
+            f"as `supine-rise` does; asked for the kip as the run starts; 20 s): "
             + "; ".join(parts) + ". Where it did not land on its feet the automatic "
-            "repertoire took over. Manual runs the kip did not land:", "", *misses, ""]
+            "repertoire took over. Manual runs where the kip did not land on its feet or "
+            "the run did not end balanced:", "", *misses, ""]
 
 
 def skeleton_push_lines() -> list[str]:

@@ -74,6 +74,8 @@ WALK_DISTANCE = 10.0  # m
 WALK_PUSH_WINDOW = (2.5, 6.0)  # s: when a push during the walk may come
 PLUNGE_COMMAND = 0.5  # s
 KIP_COMMAND = 0.0  # s: as the run starts, before roll-over has moved the figure
+# The kip's 4 s at most, then room for the get-up by rolling over where it failed.
+KIP_SECONDS = 20.0
 PLUNGE_STAIRS = (4, 0.15, 0.26)  # steps, rise m, top edge ahead of the ankles m
 # The stunt's random variations: (low, high) of each, uniform (steps: whole numbers).
 STUNT_RANGES = {"seat_height": (0.40, 0.43), "chair_gap": (0.15, 0.25),
@@ -584,7 +586,7 @@ def run_scenario(model_name: str, scenario: str, seed: int = 0, seconds: float |
                    "stunt": STUNT_SECONDS if model.planar else SKELETON_STUNT_SECONDS,
                    "getup-random": GETUP_RANDOM_SECONDS,
                    "getup-supine": GETUP_SUPINE_SECONDS, "supine-rise": GETUP_SUPINE_SECONDS,
-                   "kip": GETUP_SUPINE_SECONDS,
+                   "kip": KIP_SECONDS,
                    "push-recovery": PUSH_RECOVERY_SECONDS[model_name]}.get(scenario, 10.0)
     if not (math.isfinite(seconds) and seconds > 0):
         raise UserError(f"--seconds must be a positive number, got {seconds}")
