@@ -470,6 +470,15 @@ def kip_lines() -> list[str]:
     misses = [f"- {m['seed']}: {m['chain']}" + ("" if m["ended_balanced"] else
                                                  " (did not end balanced)")
               for m in r["manual"]["misses"]]
+    learned = r.get("learned_only")
+    if learned:
+        refused = sum(any(t.startswith("kip:") for t in m["refused"]) for m in learned["misses"])
+        learns = [one for one in (r.get("learn") or {}).get("combined_with") or [] if one]
+        kip = next((row for one in learns for row in one["controllers"]
+                    if row["controller"] == "kip"), None)
+        parts[-1] += (f" (the kip's learned pre-condition refused the command in {refused}"
+                      + (f"; sampled, the kip succeeded from {_pct(kip['base_rate'])}% of its "
+                         f"perturbed starts" if kip else "") + ")")
     return [f"The kip (`mjx-compose run --model skeleton --scenario kip --seed S`; seeds "
             f"{r['seeds'][0]}-{r['seeds'][1]}, each lying face up at rest in a pose it draws "
             f"as `supine-rise` does; asked for the kip as the run starts; 20 s): "
@@ -677,12 +686,13 @@ REGENERATE = (
     "--model skeleton --preconditions runs/skeleton-learned/preconditions`, "
     "`python benchmarks/stunt.py --model skeleton --first-seed 9000` (then "
     "`--preconditions runs/skeleton-learned/preconditions --learned-only`), "
-    "`mjx-compose learn --model skeleton --controllers supine-to-crouch --out "
-    "runs/skeleton-supine --rounds 1 --runs 1 --n 1024` then `python "
-    "benchmarks/getup.py --model skeleton --scenarios supine-rise --learned-only DIR` "
-    "(DIR: both learns' pre-condition folders, comma-separated), `python benchmarks/kip.py` "
-    "(then `--preconditions DIR --learned-only`, DIR: the skeleton's learn and a learn "
-    "of `--controllers kip`), "
+    "`mjx-compose learn --model skeleton --out runs/skeleton-all --rounds 2 --runs 50 "
+    "--stunt-runs 40 --n 1024` then `python benchmarks/getup.py --model skeleton "
+    "--scenarios supine-rise --learned-only runs/skeleton-all/preconditions`, `python "
+    "benchmarks/kip.py`, `mjx-compose learn --model skeleton --controllers kip --out "
+    "runs/skeleton-kip --rounds 1 --runs 1 --stunt-runs 40 --n 1024` then `python "
+    "benchmarks/kip.py --preconditions "
+    "runs/skeleton-all/preconditions,runs/skeleton-kip/preconditions --learned-only`, "
     "`python benchmarks/sampler.py`, `python benchmarks/svm.py --data DIR`, then "
     "`python benchmarks/report.py`."
 )

@@ -1,5 +1,5 @@
 """`kip`: from lying face up, on command, the kip: the body rolls back onto its shoulders,
-kicks up into the air and turns forward over to land on its feet under the centre of mass
+kicks up into the air and turns over forward to land on its feet under the centre of mass
 (the skeleton's; the paper's Fig. 9).
 
 The knees and hips fold the legs over the face and the hands come to beside the head, so
