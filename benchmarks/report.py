@@ -288,6 +288,8 @@ def skeleton_summary_lines() -> list[str]:
              + (f"`{_learn_command(learn)}`, then `run ... --learned-only`. " if learn else "")
              + "Every run's chain and failure: [docs/results.md](docs/results.md).", "",
              "| the skeleton | manual | learned-only |", "| --- | ---: | ---: |", *rows, ""]
+    if kip and KIP_PICTURE.exists():
+        lines += [f"![the kip, seed 1](docs/{KIP_PICTURE.name})", ""]
     graph = _read("repertoire_skeleton")
     if graph is not None:
         lines += [f"Its hand-overs in {graph['results']['graph']['runs']} runs (manual; "
@@ -457,6 +459,9 @@ def skeleton_stunt_lines() -> list[str]:
             + learned_note, ""]
 
 
+KIP_PICTURE = ROOT / "docs" / "kip.png"  # benchmarks/kip.py draws it
+
+
 def kip_lines() -> list[str]:
     """The skeleton's kip (`benchmarks/kip.py`), where it was run."""
     env = _read("kip_skeleton")
@@ -484,7 +489,8 @@ def kip_lines() -> list[str]:
             f"as `supine-rise` does; asked for the kip as the run starts; 20 s): "
             + "; ".join(parts) + ". Where it did not land on its feet the automatic "
             "repertoire took over. Manual runs where the kip did not land on its feet or "
-            "the run did not end balanced:", "", *misses, ""]
+            "the run did not end balanced:", "", *misses, "",
+            *([f"![the kip, seed 1]({KIP_PICTURE.name})", ""] if KIP_PICTURE.exists() else [])]
 
 
 def skeleton_push_lines() -> list[str]:

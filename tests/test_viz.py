@@ -98,6 +98,28 @@ def test_a_strobe_picture_draws_each_pose_in_its_controllers_colour_over_the_pro
         assert near(np.array(colour) * 150 / 255 + 255 * (1 - 150 / 255)) > 200
 
 
+def test_a_filmstrip_lays_poses_side_by_side_and_turns_the_skeleton_side_on():
+    import mujoco
+
+    from controllers import poses
+    from mjx_compose.model import load_model
+    from mjx_compose.physics import turned
+    from viz.strobe import filmstrip
+
+    skeleton = load_model("skeleton")
+    lying, _ = poses.lying_state(skeleton, face_down=False)
+    facing_away = turned(skeleton, lying, 1.2)
+    strip = filmstrip(skeleton, [(facing_away, "kip"), (facing_away, "kip")], 1.5, -1.2)
+    data = mujoco.MjData(skeleton.mj_model)
+    for i, (qpos, name) in enumerate(strip):
+        assert name == "kip" and qpos[0] == 1.5 * i and qpos[1] == 0.0
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(skeleton.mj_model, data)
+        head_to_feet = data.xpos[skeleton.pelvis_body] - data.xpos[-1]
+        assert abs(head_to_feet[1]) < 0.15  # lying along x again, seen side on
+    np.testing.assert_allclose(strip[0][0][2:], turned(skeleton, facing_away, -1.2)[2:])
+
+
 def test_the_skeletons_support_polygon_is_a_closed_hull_around_its_standing_com():
     import mujoco
 

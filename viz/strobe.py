@@ -1,7 +1,8 @@
-"""A planar run as one picture: the figure drawn at chosen moments over its props, side on,
+"""A run as one picture: the figure drawn at chosen moments over its props, side on,
 each pose in the colour of the controller that had it, with a legend (PNG, via Pillow).
 
     draw_strobe(model, poses, path)   # poses: [(qpos, controller name)]
+    draw_strobe(model, filmstrip(model, poses), path)   # a motion in place, side by side
 
 The figure is its contact capsules and spheres projected onto the sagittal (x-z) plane,
 drawn from MuJoCo C kinematics; the props are the scene's boxes. No OpenGL needed.
@@ -80,6 +81,23 @@ def draw_strobe(model, poses: Sequence[tuple[np.ndarray, str]], path, width: int
     path.parent.mkdir(parents=True, exist_ok=True)
     image.save(path)
     return path
+
+
+def filmstrip(model, poses: Sequence[tuple[np.ndarray, str]], spacing: float = 1.0,
+              yaw: float = 0.0) -> list[tuple[np.ndarray, str]]:
+    """The poses side by side, `spacing` m apart along x, for a motion that stays in place
+    (a strobe would draw them on top of each other); a skeleton turned by `yaw` (rad) to
+    be seen side on."""
+    from mjx_compose.physics import turned
+
+    out = []
+    for i, (qpos, name) in enumerate(poses):
+        q = np.array(qpos, np.float64) if model.planar else turned(model, qpos, yaw)
+        q[0] = i * spacing
+        if not model.planar:
+            q[1] = 0.0
+        out.append((q, name))
+    return out
 
 
 def key_poses(qpos: np.ndarray, active: np.ndarray, names: Sequence[str],
