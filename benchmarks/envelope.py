@@ -49,8 +49,10 @@ def learn_summary(preconditions) -> dict | None:
     `DIR/report.json`): its rounds, harvest runs and work, or None."""
     if preconditions is None:
         return None
-    if "," in str(preconditions):  # several folders: the first's learn, then the others'
-        first, *others = str(preconditions).split(",")
+    from mjx_compose.app.scenarios import precondition_folders
+
+    first, *others = precondition_folders(preconditions)
+    if others:  # several folders: the first's learn, then the others'
         summary = learn_summary(first)
         return summary and {**summary, "combined_with": [learn_summary(o) for o in others]}
     report = pathlib.Path(preconditions).parent / "report.json"

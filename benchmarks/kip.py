@@ -10,8 +10,8 @@ it up. Writes benchmarks/results/kip_skeleton.json.
 A run is one `mjx-compose run --model skeleton --scenario kip --seed S` (20 s). Two rates:
 how often the kip itself landed on its feet (it handed the figure straight to
 crouch-to-stand), and how often the run ended upright and balanced. The kip was tuned on
-other lying starts and on the scenario's seeds 300-311 (docs/tuning.md); seeds 9000 and up
-are no tuning's. With `--preconditions`, the same seeds run again on learned
+other lying starts and compared and mended on the scenario's seeds 300-359
+(docs/tuning.md); seeds 9000 and up are no tuning's. With `--preconditions`, the same seeds run again on learned
 pre-conditions alone (`run ... --learned-only`); `--learned-only` runs only that series
 and keeps the manual one already written. Writes docs/kip.png, one kip as a filmstrip.
 """

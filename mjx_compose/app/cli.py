@@ -242,10 +242,11 @@ def cmd_learn(args) -> int:
 
 def cmd_evaluate(args) -> int:
     from mjx_compose.app import evaluate_job
+    from mjx_compose.app.scenarios import precondition_folders
 
     if args.json_out is not None:
         checks.output_file(args.json_out, "--json-out")
-    for folder in args.preconditions.split(","):
+    for folder in precondition_folders(args.preconditions):
         checks.input_folder(folder, "--preconditions")
     quiet = lambda *_: None  # noqa: E731
     result = evaluate_job.run(args.preconditions, args.runs, args.first_seed, args.chain,

@@ -218,7 +218,9 @@ def _model_of(folder) -> str:
     import json
     import pathlib
 
-    folder = pathlib.Path(str(folder).split(",")[0])
+    from mjx_compose.app.scenarios import precondition_folders
+
+    folder = pathlib.Path(precondition_folders(folder)[0])
     if not folder.is_dir():
         raise UserError(f"--preconditions {folder}: not a folder")
     for path in [folder / "precondition.json", *sorted(folder.glob("*/precondition.json"))]:

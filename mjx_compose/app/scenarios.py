@@ -459,6 +459,11 @@ def kip_landed(record: Record) -> bool:
 FALLEN_PELVIS_HEIGHT = 0.6  # m: a pelvis this low has fallen (standing: 1.03, squat: 0.38)
 
 
+def precondition_folders(value) -> list[str]:
+    """The folders a `--preconditions` value names (several, comma-separated)."""
+    return [part for part in str(value).split(",") if part]
+
+
 def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
     """Learned pre-conditions from `folder`: one saved pre-condition per sub-folder (or the
     folder itself), matched to controllers by the controller name they were trained for.
@@ -467,9 +472,9 @@ def load_preconditions(model: Model, folder, names: Sequence[str]) -> dict:
     added later). The same files give the same objects (cached), so the runs of one
     process share their compiled programs instead of compiling the learned bid once per
     run."""
-    if not isinstance(folder, pathlib.Path) and "," in str(folder):
+    if len(precondition_folders(folder)) > 1:
         learned = {}
-        for part in str(folder).split(","):
+        for part in precondition_folders(folder):
             learned.update(load_preconditions(model, part, names))
         return learned
     folder = pathlib.Path(folder)
