@@ -7,7 +7,7 @@ phases) the ankles keep the centre of mass over them (crouch-to-stand's feedback
 squat settles instead of sitting back. (The angles and timings, in the config, were found
 by a random search through this controller, run by the supervisor, from the kneeling
 states that prone-to-kneel and supine-to-kneel end in after push-recovery falls:
-`tools/tune_kneel_to_crouch.py`.)
+`tools/tune_getup.py`, docs/tuning.md.)
 
 Pre-conditions: kneeling (`prone_to_kneel.kneeling`: a knee and a hand down, head and
   torso up, pelvis 0.4-0.7 m high and pitched 45-85 degrees forward, COM above 0.36 m,
@@ -51,11 +51,18 @@ class KneelToCrouchConfig:
     com_ahead: float = 0.03  # m
     # The poses (degrees, in POSE_JOINTS order) and timings the search found; the squat
     # of `poses.crouch_pose` follows and is held.
-    tuck: tuple = (-91.9, 73.5, 28.6, 58.2, 6.1, 31.5)
-    sit_back: tuple = (-161.1, 151.4, -43.5, 106.8, 12.7, -4.5)
-    squat: tuple = (-135.5, 162.0, -37.3, 22.0, 50.1, -22.6)
-    durations: tuple = (0.333, 0.58, 0.409)  # s in tuck, sit_back, squat
-    blends: tuple = (0.266, 0.34, 0.51, 0.38)  # s to blend into each pose
+    tuck: tuple = (-91.9, 69.4, 30.2, 48.0, 6.1, 31.5)
+    sit_back: tuple = (-163.8, 152.5, -45.0, 106.8, 17.4, -4.5)
+    squat: tuple = (-135.5, 165.0, -30.3, 22.0, 51.2, -22.6)
+    durations: tuple = (0.321, 0.623, 0.409)  # s in tuck, sit_back, squat
+    blends: tuple = (0.266, 0.321, 0.463, 0.375)  # s to blend into each pose
+    # The skeleton plays the search's previous result (tuck, sit_back, squat, durations,
+    # blends): the search ran on the planar robot, and the skeleton's get-up was
+    # measured on this one.
+    skeleton_path: tuple = ((-91.9, 73.5, 28.6, 58.2, 6.1, 31.5),
+                            (-161.1, 151.4, -43.5, 106.8, 12.7, -4.5),
+                            (-135.5, 162.0, -37.3, 22.0, 50.1, -22.6),
+                            (0.333, 0.58, 0.409), (0.266, 0.34, 0.51, 0.38))
     # The skeleton: the thighs stay spread in the tuck and the sit-back, and the roll
     # steers thighs and arms until the squat is held (controllers/frontal.py).
     frontal: FrontalConfig = FrontalConfig(hip_gain_deg=120.0)
@@ -92,15 +99,16 @@ class KneelToCrouch(PoseController):
     def __init__(self, model, config=None):
         super().__init__(model, config)
         c = self.config
-        tuck, sit_back, squat = (model.pose(dict(zip(POSE_JOINTS, p)))
-                                 for p in (c.tuck, c.sit_back, c.squat))
+        *angles, durations, blends = (
+            (c.tuck, c.sit_back, c.squat, c.durations, c.blends) if model.planar
+            else c.skeleton_path)
+        tuck, sit_back, squat = (model.pose(dict(zip(POSE_JOINTS, p))) for p in angles)
         kp = model.per_joint(dict(poses.GROUND_KP, ankle=150))
         kd = model.per_joint(dict(poses.GROUND_KD, ankle=12))
         self.frontal = FrontalBalance(model, c.frontal, spread_phases=(0, 1),
                                       steered_phases=(0, 1, 2, 3))
         path = self.frontal.spread([tuck, sit_back, squat, poses.crouch_pose(model)])
-        self.fsm = PoseFSM(path, kp, kd,
-                           [*c.durations, 10.0], blend=list(c.blends))
+        self.fsm = PoseFSM(path, kp, kd, [*durations, 10.0], blend=list(blends))
         self._ankles = np.array(model.flexion_indices("ankle"))
 
     def pre(self, sensors, state):
