@@ -59,6 +59,9 @@ def supervisor_rows(name: str) -> tuple[list[str], dict | None]:
             f" ({', '.join(learned)})" if learned else "")
         if learned and r.get("learn"):
             named = named[:-1] + f"; {r['learn']['rounds']}-round learn)"
+        run = r[label].get("run")
+        if run and run.get("commit") != env.get("commit"):  # an earlier commit's controllers
+            named = (named[:-1] + "; " if named else " (") + f"run at commit {run['commit'][:7]})"
         rows.append(f"| {label}{named} "
                     f"| {seeds[0]}-{seeds[1]} | {counts} | {rtf} "
                     f"| {r[label]['supervisor_over_mujoco_c']:.3f} |")
@@ -660,6 +663,7 @@ def _handover_caption(env: dict, chain: str) -> str:
             f"running that controller alone:")
 
 
+MANY_PUSHES = "supervisor_20000"  # manual pre-conditions, 1,000 pushes per band
 SUPERVISOR_HEAD = ["| pre-conditions | push seeds | recovered % (small / medium / large) "
                    "| real-time factor | supervisor / MuJoCo C |", "| --- | --- | --- | --- | --- |"]
 SAMPLER_HEAD = ["| model | MJX, 1 device | MJX, all devices | MuJoCo C | MJX / C (steps) "
@@ -679,7 +683,9 @@ def _learn_seconds(env: dict) -> float:
 REGENERATE = (
     "`python benchmarks/supervisor.py --runs 300 --first-seed 2000 --out "
     "benchmarks/results/supervisor_2000.json --preconditions "
-    "runs/planar-learned/preconditions`, `python benchmarks/handover.py --learned "
+    "runs/planar-learned/preconditions`, `python benchmarks/supervisor.py --runs 1000 "
+    "--first-seed 20000 --variants manual --out benchmarks/results/supervisor_20000.json`, "
+    "`python benchmarks/handover.py --learned "
     "runs/planar-learned`, `python benchmarks/label_noise.py --learned "
     "runs/planar-learned`, `python benchmarks/walk.py`, `python benchmarks/stunt.py`, "
     "`python benchmarks/repertoire.py`, `python benchmarks/getup.py --model planar` "
@@ -705,7 +711,7 @@ REGENERATE = (
 
 
 def readme_block() -> str:
-    sup, sup_env = supervisor_rows("supervisor_2000")
+    sup = supervisor_rows("supervisor_2000")[0] + supervisor_rows(MANY_PUSHES)[0]
     samp, samp_env = sampler_rows()
     svm, svm_env = svm_rows()
     hand, hand_env = handover_rows("manual")
@@ -729,10 +735,8 @@ def readme_block() -> str:
                         + _handover_caption(hand_env, "stunt:manual"), "", *HANDOVER_HEAD,
                         *stunt_hand, ""]
         learned += label_noise_lines()
-    runs = 100
-    if sup_env is not None:
-        runs = next(iter(sup_env["results"]["manual"]["bands"].values()))["runs"]
-    lines = [BEGIN, "", *learned, f"Push recovery (planar robot, {runs} random 0.2 s pushes per band: small "
+    lines = [BEGIN, "", *learned, "Push recovery (planar robot, random 0.2 s pushes, as many per band as the "
+             "seeds column counts: small "
              "40-120 N, medium 120-250 N, large 250-450 N; recovered = balance active with its "
              "manual pre-conditions holding for 0.5 s within 10 s), on pushes no tuning, "
              "harvest or training looked at:",
@@ -785,6 +789,7 @@ def results_page() -> str:
     for name, title in (("supervisor", "Push recovery, the benchmark's pushes (seeds 0-99)"),
                         ("supervisor_2000", "Push recovery, pushes no tuning, harvest or "
                                             "training looked at"),
+                        (MANY_PUSHES, "Push recovery, 1,000 pushes per band no tuning looked at"),
                         ("supervisor_skeleton", "The skeleton's push recovery, directions "
                                                 "uniform")):
         rows, env = supervisor_rows(name)

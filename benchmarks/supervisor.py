@@ -176,12 +176,17 @@ VARIANTS = ("manual", "learned", "learned-only")
 
 
 def kept_variants(out: pathlib.Path, model: str) -> dict:
-    """The results already in `out` (for `--add`), or none; refuses another model's."""
+    """The results already in `out` (for `--add`), or none; refuses another model's. Each
+    variant keeps the command, commit and date that ran it."""
     if not out.exists():
         return {}
-    kept = envelope.read(out)["results"]
+    env = envelope.read(out)
+    kept = env["results"]
     if kept.get("model") != model:
         raise SystemExit(f"{out} holds the {kept.get('model')} robot's results, not {model}'s")
+    for label in VARIANTS:
+        if label in kept:
+            kept[label].setdefault("run", {k: env.get(k) for k in ("command", "commit", "date")})
     return kept
 
 

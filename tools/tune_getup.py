@@ -3,10 +3,12 @@ the way their defaults were found.
 
 The starts that matter are the ones the push-recovery chain really produces, so the search
 runs through the supervisor (the whole planar repertoire, manual pre-conditions) from the
-states in which the controller took over during push-recovery falls, and scores a
+states in which the controller took over during push-recovery falls (or, with `collect
+--scenario getup-random`, in get-ups from where a limp fall left the figure), and scores a
 candidate by how many of those starts end upright and balanced (balance active, its
-pre-conditions true for `HOLD` s) in the time that run had left of its 10 s, then by the
-mean time it took (a failure counts that time plus 1 s).
+pre-conditions true for `HOLD` s) in the time that run had left (of push recovery's 10 s,
+of getup-random's 15 s), then by the mean time it took (a failure counts that time plus
+1 s). `--states` takes several collections, comma-separated.
 
     # 1. takeover states from push-recovery runs whose seeds the benchmark does not use
     python tools/tune_getup.py collect --controller supine-to-kneel --seeds 1000:1600 \
@@ -65,22 +67,31 @@ def _supervisor(name: str, overrides: dict | None = None):
 
 
 def _collect(args) -> list[tuple]:
-    from mjx_compose.app.scenarios import pelvis_push, random_push, start_state
+    """(seed, takeover time, qpos, qvel, the run's seconds) of the first time the controller
+    took over in each run: push-recovery (odd seeds medium pushes, even large) or
+    getup-random (lying where a limp fall left the figure)."""
+    from mjx_compose.app.scenarios import (GETUP_RANDOM_SECONDS, fallen_state, pelvis_push,
+                                           random_push, start_state)
 
-    name, seeds = args
+    name, scenario, seeds = args
     model, supervisor = _supervisor(name)
     index = supervisor.names.index(name)
+    seconds = SECONDS if scenario == "push-recovery" else GETUP_RANDOM_SECONDS
     found = []
     for seed in seeds:
-        force, direction = random_push(model, seed, "medium" if seed % 2 else "large")
-        push = pelvis_push(model, force, direction)
-        supervisor.reset(*start_state(model, "push-recovery"))
-        while supervisor.data.time < SECONDS - 2.0 and not supervisor.diverged:
+        if scenario == "push-recovery":
+            force, direction = random_push(model, seed, "medium" if seed % 2 else "large")
+            push = pelvis_push(model, force, direction)
+            supervisor.reset(*start_state(model, "push-recovery"))
+        else:
+            push = lambda time: np.zeros(3)  # noqa: E731
+            supervisor.reset(*fallen_state(model, seed))
+        while supervisor.data.time < seconds - 2.0 and not supervisor.diverged:
             supervisor.force = push(supervisor.data.time)
             supervisor.step()
             if supervisor.active == index:
                 found.append((seed, supervisor.data.time, supervisor.data.qpos.copy(),
-                              supervisor.data.qvel.copy()))
+                              supervisor.data.qvel.copy(), seconds))
                 break
     return found
 
@@ -89,12 +100,12 @@ def _score(args) -> tuple[int, float]:
     """(starts that end balanced in the time left, mean seconds; a failure counts that + 1)."""
     from mjx_compose.app.scenarios import run_until_balanced
 
-    name, overrides, time, qpos, qvel = args
+    name, overrides, time, qpos, qvel, run_seconds = args
     _, supervisor = _supervisor(name, overrides)
     successes, seconds = 0, []
-    for t0, qp, qv in zip(time, qpos, qvel):
+    for t0, qp, qv, length in zip(time, qpos, qvel, run_seconds):
         supervisor.reset(qp, qv)
-        left = SECONDS - t0
+        left = length - t0
         done, t = run_until_balanced(supervisor, left, HOLD)
         successes += done
         seconds.append(t if done else left + 1.0)
@@ -128,19 +139,20 @@ def main() -> None:
     for job in jobs.values():
         job.add_argument("--controller", choices=sorted(TUNABLE), default="kneel-to-crouch")
     jobs["collect"].add_argument("--seeds", default="1000:1300")
+    jobs["collect"].add_argument("--scenario", choices=("push-recovery", "getup-random"),
+                                 default="push-recovery")
     jobs["collect"].add_argument("--out", required=True)
+    for job in ("search", "score", "scan"):
+        jobs[job].add_argument("--states", required=True, help="comma-separated: collect's files")
     search, score = jobs["search"], jobs["score"]
-    search.add_argument("--states", required=True)
     search.add_argument("--train", type=int, default=120)
     search.add_argument("--iterations", type=int, default=60)
     search.add_argument("--scale", type=float, default=1.0)
     search.add_argument("--seed", type=int, default=0)
     search.add_argument("--out", required=True)
-    score.add_argument("--states", required=True)
     score.add_argument("--skip", type=int, default=0, help="leave out the first SKIP states")
     score.add_argument("--config", help="a search's JSON (default: the current defaults)")
     scan = jobs["scan"]
-    scan.add_argument("--states", required=True)
     scan.add_argument("--field", required=True, help="a pose, durations or blends")
     scan.add_argument("--index", type=int, required=True, help="which entry of the field")
     scan.add_argument("--values", required=True, help="comma-separated values to try")
@@ -151,20 +163,26 @@ def main() -> None:
         if args.job == "collect":
             lo, hi = (int(s) for s in args.seeds.split(":"))
             seeds = list(range(lo, hi))
-            found = sum(pool.map(_collect, [(name, seeds[0::2]), (name, seeds[1::2])]), [])
+            found = sum(pool.map(_collect, [(name, args.scenario, seeds[0::2]),
+                                            (name, args.scenario, seeds[1::2])]), [])
             np.savez(args.out, seed=np.array([f[0] for f in found]),
                      time=np.array([f[1] for f in found]),
-                     qpos=np.stack([f[2] for f in found]), qvel=np.stack([f[3] for f in found]))
-            print(f"{len(found)} {name} takeovers from {len(seeds)} pushes -> {args.out}")
+                     qpos=np.stack([f[2] for f in found]), qvel=np.stack([f[3] for f in found]),
+                     seconds=np.array([f[4] for f in found]))
+            print(f"{len(found)} {name} takeovers from {len(seeds)} {args.scenario} runs "
+                  f"-> {args.out}")
             return
-        states = np.load(args.states)
-        order = np.random.default_rng(0).permutation(len(states["seed"]))
-        time, qpos, qvel = states["time"][order], states["qpos"][order], states["qvel"][order]
+        files = [np.load(path) for path in args.states.split(",")]
+        time, qpos, qvel, run_seconds = (
+            np.concatenate([f[key] if key in f else np.full(len(f["time"]), SECONDS)
+                            for f in files]) for key in ("time", "qpos", "qvel", "seconds"))
+        order = np.random.default_rng(0).permutation(len(time))
+        time, qpos, qvel, run_seconds = time[order], qpos[order], qvel[order], run_seconds[order]
 
         def evaluate(config, lo, hi):
             mid = (lo + hi) // 2
-            halves = pool.map(_score, [(name, config, time[a:b], qpos[a:b], qvel[a:b])
-                                       for a, b in ((lo, mid), (mid, hi))])
+            halves = pool.map(_score, [(name, config, time[a:b], qpos[a:b], qvel[a:b],
+                                        run_seconds[a:b]) for a, b in ((lo, mid), (mid, hi))])
             return (sum(h[0] for h in halves),
                     round(float(np.average([h[1] for h in halves],
                                            weights=[mid - lo, hi - mid])), 3))
