@@ -729,11 +729,9 @@ def readme_block() -> str:
                    f"{hand_env['machine']['cores']} cores) on "
                    + _handover_caption(hand_env, "manual")[0].lower()
                    + _handover_caption(hand_env, "manual")[1:], "", *HANDOVER_HEAD, *hand, ""]
-        stunt_hand, _ = handover_rows("stunt:manual")
-        if stunt_hand:
-            learned += ["The same pre-conditions on "
-                        + _handover_caption(hand_env, "stunt:manual"), "", *HANDOVER_HEAD,
-                        *stunt_hand, ""]
+        if handover_rows("stunt:manual")[0]:
+            learned += ["The same pre-conditions on the states of stunt runs: "
+                        "[docs/results.md](docs/results.md).", ""]
         learned += label_noise_lines()
     lines = [BEGIN, "", *learned, "Push recovery (planar robot, random 0.2 s pushes, as many per band as the "
              "seeds column counts: small "
